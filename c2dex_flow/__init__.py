@@ -1,0 +1,1 @@
+"""C2Dex: contact-consistent reconstruction and retargeting, as a content-hashed DAG."""

@@ -1,0 +1,216 @@
+"""`c2dex`: run, status, explain, show, gc (and the dataset tools)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+
+from .flow.config import find_pipeline, load_pipeline
+from .flow.errors import PipelineError
+
+
+def _common(p: argparse.ArgumentParser, variants: bool = True) -> None:
+    p.add_argument("--pipeline", help="path to pipeline.yaml (default: nearest, or $C2DEX_PIPELINE)")
+    p.add_argument("--dataset", "-d", help="dataset name from pipeline.yaml")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a parameter or datasets.<name>.<option> (repeatable)")
+    if variants:
+        p.add_argument("--variant", "-v", dest="variants", action="append", default=[],
+                       help="variant(s) to use (repeatable; default from pipeline.yaml)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="c2dex", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="compute what is missing or stale")
+    run.add_argument("names", nargs="*", help="targets or tasks (default: all tasks)")
+    _common(run)
+    run.add_argument("--seq", "-s", action="append", default=[], help="only these sequences")
+    run.add_argument("-j", "--jobs", type=int, default=None, help="worker processes (default: cores)")
+    run.add_argument("--executor", choices=["inline", "local", "ray"], default="local")
+    run.add_argument("--ray-address", default=None, help="address of a running Ray cluster")
+    run.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                     help="show a progress bar (default: when stderr is a terminal)")
+    run.add_argument("--traceback", action="store_true", help="print failures' tracebacks")
+
+    status = sub.add_parser("status", help="per task: done, stale, missing (and why)")
+    status.add_argument("names", nargs="*")
+    _common(status)
+    status.add_argument("--seq", "-s", action="append", default=[])
+    status.add_argument("--json", action="store_true", help="one JSON record per node")
+
+    explain = sub.add_parser("explain", help="the key parts of a node and what changed")
+    explain.add_argument("task")
+    _common(explain)
+    explain.add_argument("--seq", "-s", default=None)
+
+    show = sub.add_parser("show", help="artifact path, manifest, schema and first rows")
+    show.add_argument("task")
+    _common(show)
+    show.add_argument("--seq", "-s", default=None)
+    show.add_argument("--rows", type=int, default=5)
+
+    gc = sub.add_parser("gc", help="delete artifacts the pipeline no longer reaches")
+    _common(gc, variants=False)
+    gc.add_argument("--keep", type=int, default=50, help="also keep the N newest others")
+    gc.add_argument("--dry-run", action="store_true")
+    return parser
+
+
+def _session(args):
+    from .flow.planner import Session
+
+    path = args.pipeline or find_pipeline()
+    return Session(load_pipeline(path, args.overrides))
+
+
+def _variants(session, args) -> list[str]:
+    return list(dict.fromkeys(args.variants)) or list(session.pipeline.default_variants)
+
+
+def _node(session, args):
+    from .flow.planner import Node
+
+    spec = session.pipeline.tasks.get(args.task)
+    if spec is None:
+        raise PipelineError(f"{session.pipeline.path}: unknown task '{args.task}'")
+    dataset = session.pipeline.dataset(args.dataset).name
+    variants = _variants(session, args)
+    if spec.scope == "sequence" and not args.seq:
+        raise PipelineError(f"task '{args.task}' runs per sequence: pass --seq")
+    if spec.scope == "sequence" and args.seq not in session.sequences(dataset):
+        raise PipelineError(f"dataset '{dataset}': unknown sequence '{args.seq}'")
+    nodes = session.nodes([args.task], dataset, [args.seq] if args.seq else None, variants)
+    if spec.scope == "report":
+        target = Node(args.task, dataset, None, None, tuple(variants))
+    else:
+        target = Node(args.task, dataset, args.seq if spec.scope == "sequence" else None,
+                      variants[0])
+    return nodes, target
+
+
+def cmd_run(args) -> int:
+    from .flow.executors import make_executor
+    from .flow.runner import run_nodes
+
+    session = _session(args)
+    dataset = session.pipeline.dataset(args.dataset).name
+    nodes = session.nodes(args.names, dataset, args.seq, _variants(session, args))
+    if args.executor == "inline" and args.jobs not in (None, 1):
+        raise PipelineError("--executor inline runs one task at a time: drop -j")
+    report = run_nodes(session, nodes, lambda: make_executor(args.executor, args.jobs,
+                                                             args.ray_address), args.progress)
+    print(report.summary())
+    if report.failures:
+        print(f"{len(report.failures)} failed:")
+        for o in report.failures:
+            where = o.node.seq if o.node.seq is not None else "(all)"
+            print(f"  {o.node.task:<18} {where:<20} {o.node.ref_variant:<10} {o.error}")
+            if args.traceback and o.traceback:
+                print(o.traceback)
+    return 0 if report.ok else 1
+
+
+def cmd_status(args) -> int:
+    from .flow.inspect import StatusWalker, status_table
+
+    session = _session(args)
+    dataset = session.pipeline.dataset(args.dataset).name
+    nodes = session.nodes(args.names, dataset, args.seq, _variants(session, args))
+    statuses = StatusWalker(session).walk(nodes)
+    session.close()
+    if args.json:
+        for s in statuses:
+            print(json.dumps({"task": s.node.task, "seq": s.node.seq,
+                              "variant": s.node.ref_variant, "state": s.state,
+                              "reason": s.reason, "key": s.key}))
+    else:
+        print(status_table(statuses))
+    return 0
+
+
+def cmd_explain(args) -> int:
+    from .flow.inspect import StatusWalker, explain_text
+
+    session = _session(args)
+    nodes, target = _node(session, args)
+    walker = StatusWalker(session)
+    for node in nodes:
+        status = walker.status(node)
+        if node == target:
+            print(explain_text(status))
+            return 0
+    raise PipelineError(f"no node {target}")
+
+
+def cmd_show(args) -> int:
+    from .flow.inspect import StatusWalker
+    from .flow.tables import read_arrow
+
+    session = _session(args)
+    nodes, target = _node(session, args)
+    walker = StatusWalker(session)
+    status = None
+    for node in nodes:
+        st = walker.status(node)
+        if node == target:
+            status = st
+    key = status.key if status.state == "done" else status.last_key
+    if key is None:
+        print(f"{target}: {status.state} ({status.reason}); nothing computed yet")
+        return 1
+    folder = session.store.artifact_dir(target.task, key)
+    note = "" if status.state == "done" else f"  [{status.state}: showing the last run]"
+    print(f"{target}\n  path: {folder}{note}")
+    manifest = session.store.read_manifest(target.task, key) or {}
+    brief = {k: manifest.get(k) for k in ("key", "digest", "timings", "host", "info")}
+    brief["params"] = manifest.get("parts", {}).get("params")
+    print("  manifest: " + json.dumps(brief, default=str, indent=1).replace("\n", "\n  "))
+    for name in sorted(manifest.get("files", {})):
+        print(f"  file {name} ({manifest['files'][name]['size']} bytes)")
+        if name.endswith(".parquet"):
+            table = read_arrow(folder / name)
+            for field in table.schema:
+                print(f"    {field.name}: {field.type}")
+            for row in table.slice(0, args.rows).to_pylist():
+                shown = {k: (f"<{len(v)} values>" if isinstance(v, list) and len(v) > 6 else v)
+                         for k, v in row.items()}
+                print(f"    {shown}")
+    return 0
+
+
+def cmd_gc(args) -> int:
+    from .flow.gc import collect
+
+    session = _session(args)
+    report = collect(session, args.keep, args.dry_run)
+    verb = "would remove" if args.dry_run else "removed"
+    print(f"kept {report.kept_current} current + {report.kept_recent} recent artifacts; "
+          f"{verb} {len(report.removed)} ({report.bytes_freed / 1e6:.1f} MB), "
+          f"{report.tmp_removed} leftover temporary folders")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "status": cmd_status, "explain": cmd_explain, "show": cmd_show,
+            "gc": cmd_gc}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except (PipelineError, FileNotFoundError) as exc:
+        print(f"c2dex: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("c2dex: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        sys.stdout.flush()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,361 @@
+"""Load and validate `pipeline.yaml`: datasets, params, variants, tasks, targets."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from . import params as P
+from .errors import PipelineError
+
+SCOPES = ("sequence", "aggregate", "report")
+SOURCE = "source"  # the pseudo-input naming a sequence's raw files (from its dataset adapter)
+BASE_VARIANT = "base"  # the implicit variant with no overlay
+
+
+@dataclass(frozen=True)
+class Resources:
+    cpu: float = 1.0
+    gpu: float = 0.0
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One task declaration: what it reads (inputs, parameter keys) and how to call it."""
+
+    name: str
+    module_path: Path
+    func_name: str
+    scope: str = "sequence"
+    inputs: tuple[str, ...] = ()
+    params: tuple[str, ...] = ()
+    resources: Resources = Resources()
+    schema: int = 1
+    version: str | None = None
+    exports: tuple[tuple[str, str], ...] = ()  # (file in artifact, path template under root)
+    doc: str = ""
+
+    @property
+    def fn_ref(self) -> str:
+        return f"{self.module_path}:{self.func_name}"
+
+
+@dataclass(frozen=True)
+class DatasetSpec:
+    name: str
+    adapter: str
+    options: Mapping[str, Any]
+
+
+@dataclass
+class Pipeline:
+    """A validated pipeline. Paths are absolute; tasks are in topological order."""
+
+    path: Path
+    root: Path
+    datasets: dict[str, DatasetSpec]
+    params: dict[str, Any]
+    variants: dict[str, dict[str, Any]]
+    tasks: dict[str, TaskSpec]
+    targets: dict[str, tuple[str, ...]]
+    tasks_dir: Path
+    datasets_dir: Path
+    cache_dir: Path
+    results_dir: Path
+    default_dataset: str | None = None
+    default_variants: tuple[str, ...] = (BASE_VARIANT,)
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    def variant_params(self, variant: str) -> dict[str, Any]:
+        """The full parameter tree of a variant (defaults + overrides + variant overlay)."""
+        if variant not in self.variants:
+            known = ", ".join(sorted(self.variants))
+            raise PipelineError(f"{self.path}: unknown variant '{variant}' (known: {known})")
+        return P.overlay(self.params, self.variants[variant], f"{self.path}: variants.{variant}")
+
+    def dataset(self, name: str | None) -> DatasetSpec:
+        name = name or self.default_dataset
+        if name is None or name not in self.datasets:
+            known = ", ".join(sorted(self.datasets)) or "none declared"
+            raise PipelineError(f"{self.path}: unknown dataset '{name}' (known: {known})")
+        return self.datasets[name]
+
+    def upstream_closure(self, names: Sequence[str]) -> list[str]:
+        """The named tasks or targets plus everything they read, in topological order."""
+        wanted: set[str] = set()
+        stack = list(self.expand_names(names))
+        while stack:
+            name = stack.pop()
+            if name in wanted:
+                continue
+            wanted.add(name)
+            stack.extend(i for i in self.tasks[name].inputs if i != SOURCE)
+        return [name for name in self.tasks if name in wanted]
+
+    def expand_names(self, names: Sequence[str]) -> list[str]:
+        if not names:
+            return list(self.tasks)
+        out: list[str] = []
+        for name in names:
+            if name in self.targets:
+                out.extend(self.targets[name])
+            elif name in self.tasks:
+                out.append(name)
+            else:
+                known = ", ".join(sorted(set(self.targets) | set(self.tasks)))
+                raise PipelineError(f"{self.path}: unknown task or target '{name}' (known: {known})")
+        return out
+
+    def downstream(self, name: str) -> list[str]:
+        return [t for t, spec in self.tasks.items() if name in spec.inputs]
+
+
+def find_pipeline(start: Path | None = None) -> Path:
+    """`$C2DEX_PIPELINE`, or the nearest `pipeline.yaml` from `start` (cwd) upwards."""
+    env = os.environ.get("C2DEX_PIPELINE")
+    if env:
+        return Path(env)
+    here = (start or Path.cwd()).resolve()
+    for folder in (here, *here.parents):
+        candidate = folder / "pipeline.yaml"
+        if candidate.is_file():
+            return candidate
+    raise PipelineError(f"{here}: no pipeline.yaml here or above (pass --pipeline PATH)")
+
+
+def load_pipeline(path: Path | str, overrides: Sequence[str] = ()) -> Pipeline:
+    """Read, validate and apply `--set key=value` overrides (params or `datasets.<name>.<opt>`)."""
+    path = Path(path).resolve()
+    if not path.is_file():
+        raise PipelineError(f"{path}: pipeline file not found")
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" line {mark.line + 1}" if mark else ""
+        raise PipelineError(f"{path}:{where} invalid YAML: {getattr(exc, 'problem', exc)}") from None
+    return _build(path, raw or {}, overrides)
+
+
+def _section(path: Path, raw: Mapping, name: str, default: Any) -> Any:
+    value = raw.get(name, default)
+    if value is None:
+        value = default
+    if not isinstance(value, type(default)):
+        raise PipelineError(f"{path}: {name}: expected {P.type_name(default)}, "
+                            f"got {P.type_name(value)}")
+    return value
+
+
+def _build(path: Path, raw: Mapping, overrides: Sequence[str]) -> Pipeline:
+    if not isinstance(raw, Mapping):
+        raise PipelineError(f"{path}: top level must be a mapping")
+    allowed = {"paths", "datasets", "params", "variants", "tasks", "targets", "defaults"}
+    for key in raw:
+        if key not in allowed:
+            raise PipelineError(f"{path}: {key}: unknown section (allowed: {', '.join(sorted(allowed))})")
+    root = path.parent
+    paths = _section(path, raw, "paths", {})
+    folder = {k: (root / str(paths.get(k, k))).resolve()
+              for k in ("tasks", "datasets", "cache", "results")}
+    params = _section(path, raw, "params", {})
+    datasets = _parse_datasets(path, _section(path, raw, "datasets", {}), root)
+    set_params, set_data = _parse_overrides(overrides)
+    params = P.overlay(params, set_params, "--set")
+    datasets = _apply_dataset_overrides(datasets, set_data, root)
+    variants = _parse_variants(path, _section(path, raw, "variants", {}), params)
+    tasks = _parse_tasks(path, _section(path, raw, "tasks", {}), params, folder["tasks"])
+    targets = _parse_targets(path, _section(path, raw, "targets", {}), tasks)
+    defaults = _section(path, raw, "defaults", {})
+    default_dataset = defaults.get("dataset", next(iter(datasets), None))
+    if default_dataset is not None and default_dataset not in datasets:
+        raise PipelineError(f"{path}: defaults.dataset: unknown dataset '{default_dataset}'")
+    default_variants = defaults.get("variants", [BASE_VARIANT])
+    if isinstance(default_variants, str):
+        default_variants = [default_variants]
+    for v in default_variants:
+        if v not in variants:
+            raise PipelineError(f"{path}: defaults.variants: unknown variant '{v}'")
+    return Pipeline(path=path, root=root, datasets=datasets, params=params, variants=variants,
+                    tasks=tasks, targets=targets, tasks_dir=folder["tasks"],
+                    datasets_dir=folder["datasets"], cache_dir=folder["cache"],
+                    results_dir=folder["results"], default_dataset=default_dataset,
+                    default_variants=tuple(default_variants),
+                    overrides={**set_params, **{f"datasets.{k}": v for k, v in set_data.items()}})
+
+
+def _parse_overrides(overrides: Sequence[str]) -> tuple[dict[str, Any], dict[str, Any]]:
+    set_params: dict[str, Any] = {}
+    set_data: dict[str, Any] = {}
+    for item in overrides:
+        if "=" not in item:
+            raise PipelineError(f"--set: '{item}': expected KEY=VALUE")
+        key, text = item.split("=", 1)
+        key = key.strip()
+        if not key:
+            raise PipelineError(f"--set: '{item}': empty key")
+        if key.startswith("datasets."):
+            set_data[key[len("datasets."):]] = P.parse_value(text)
+        else:
+            set_params[key] = P.parse_value(text)
+    return set_params, set_data
+
+
+def _parse_datasets(path: Path, raw: Mapping, root: Path) -> dict[str, DatasetSpec]:
+    out: dict[str, DatasetSpec] = {}
+    for name, spec in raw.items():
+        if not isinstance(spec, Mapping) or "adapter" not in spec:
+            raise PipelineError(f"{path}: datasets.{name}: needs an 'adapter' (module in datasets/)")
+        options = {k: v for k, v in spec.items() if k != "adapter"}
+        out[str(name)] = DatasetSpec(str(name), str(spec["adapter"]), options)
+    return out
+
+
+def _apply_dataset_overrides(datasets: dict[str, DatasetSpec], set_data: Mapping[str, Any],
+                             root: Path) -> dict[str, DatasetSpec]:
+    for dotted, value in set_data.items():
+        name, _, option = dotted.partition(".")
+        if name not in datasets:
+            raise PipelineError(f"--set: datasets.{dotted}: unknown dataset '{name}'")
+        if not option or option == "adapter":
+            raise PipelineError(f"--set: datasets.{dotted}: name an option, e.g. datasets.{name}.root")
+        spec = datasets[name]
+        datasets[name] = DatasetSpec(name, spec.adapter, {**spec.options, option: value})
+    return datasets
+
+
+def _parse_variants(path: Path, raw: Mapping, params: Mapping) -> dict[str, dict[str, Any]]:
+    variants: dict[str, dict[str, Any]] = {BASE_VARIANT: {}}
+    for name, overlay in raw.items():
+        overlay = overlay or {}
+        if not isinstance(overlay, Mapping):
+            raise PipelineError(f"{path}: variants.{name}: expected a mapping of parameter overrides")
+        flat = P.flatten(overlay)
+        P.overlay(params, flat, f"{path}: variants.{name}")  # validates keys and types
+        variants[str(name)] = flat
+    return variants
+
+
+_TASK_KEYS = {"fn", "scope", "inputs", "params", "resources", "schema", "version", "export", "doc"}
+
+
+def _parse_tasks(path: Path, raw: Mapping, params: Mapping, tasks_dir: Path) -> dict[str, TaskSpec]:
+    specs: dict[str, TaskSpec] = {}
+    for name, decl in raw.items():
+        where = f"{path}: tasks.{name}"
+        if not isinstance(decl, Mapping):
+            raise PipelineError(f"{where}: expected a mapping")
+        for key in decl:
+            if key not in _TASK_KEYS:
+                allowed = ", ".join(sorted(_TASK_KEYS))
+                raise PipelineError(f"{where}.{key}: unknown field (allowed: {allowed})")
+        fn = decl.get("fn")
+        if not isinstance(fn, str) or ":" not in fn:
+            raise PipelineError(f"{where}.fn: expected 'tasks/<module>.py:<function>', got {fn!r}")
+        file_part, func_name = fn.rsplit(":", 1)
+        module_path = (path.parent / file_part).resolve()
+        if not module_path.is_file():
+            raise PipelineError(f"{where}.fn: {module_path}: no such file")
+        scope = decl.get("scope", "sequence")
+        if scope not in SCOPES:
+            raise PipelineError(f"{where}.scope: expected one of {', '.join(SCOPES)}, got {scope!r}")
+        inputs = _str_list(where + ".inputs", decl.get("inputs", []))
+        keys = _str_list(where + ".params", decl.get("params", []))
+        for key in keys:
+            if not P.has_key(params, key):
+                raise PipelineError(f"{where}.params: unknown parameter '{key}'")
+        res = decl.get("resources", {}) or {}
+        if not isinstance(res, Mapping) or set(res) - {"cpu", "gpu"}:
+            raise PipelineError(f"{where}.resources: expected {{cpu: N, gpu: N}}")
+        for k, v in res.items():
+            if not isinstance(v, int | float) or isinstance(v, bool) or v < 0:
+                raise PipelineError(f"{where}.resources.{k}: expected a number ≥ 0, got {v!r}")
+        schema = decl.get("schema", 1)
+        if not isinstance(schema, int) or isinstance(schema, bool):
+            raise PipelineError(f"{where}.schema: expected int, got {P.type_name(schema)}")
+        version = decl.get("version")
+        exports = decl.get("export", {}) or {}
+        if not isinstance(exports, Mapping):
+            raise PipelineError(f"{where}.export: expected a mapping file → results path")
+        specs[str(name)] = TaskSpec(
+            name=str(name), module_path=module_path, func_name=func_name, scope=scope,
+            inputs=tuple(inputs), params=tuple(keys),
+            resources=Resources(float(res.get("cpu", 1)), float(res.get("gpu", 0))),
+            schema=schema, version=None if version is None else str(version),
+            exports=tuple((str(k), str(v)) for k, v in exports.items()),
+            doc=str(decl.get("doc", "")))
+    _check_inputs(path, specs)
+    order = _topological(path, specs)
+    return {name: specs[name] for name in order}
+
+
+def _str_list(where: str, value: Any) -> list[str]:
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise PipelineError(f"{where}: expected a list of names, got {value!r}")
+    return value
+
+
+def _check_inputs(path: Path, specs: Mapping[str, TaskSpec]) -> None:
+    for name, spec in specs.items():
+        for inp in spec.inputs:
+            where = f"{path}: tasks.{name}.inputs"
+            if inp == SOURCE:
+                if spec.scope != "sequence":
+                    raise PipelineError(f"{where}: '{SOURCE}' is only for sequence tasks")
+                continue
+            if inp not in specs:
+                known = ", ".join(sorted(specs))
+                raise PipelineError(f"{where}: unknown input '{inp}' (known tasks: {known}, {SOURCE})")
+            up = specs[inp].scope
+            if spec.scope == "sequence" and up != "sequence":
+                raise PipelineError(f"{where}: a sequence task cannot read the {up} task '{inp}'")
+            if spec.scope == "aggregate" and up == "report":
+                raise PipelineError(f"{where}: an aggregate task cannot read the report task '{inp}'")
+
+
+def _topological(path: Path, specs: Mapping[str, TaskSpec]) -> list[str]:
+    order: list[str] = []
+    state: dict[str, int] = {}  # 1 = on the stack, 2 = done
+
+    def visit(name: str, trail: list[str]) -> None:
+        if state.get(name) == 2:
+            return
+        if state.get(name) == 1:
+            cycle = trail[trail.index(name):] + [name]
+            raise PipelineError(f"{path}: tasks: cycle {' → '.join(cycle)}")
+        state[name] = 1
+        for inp in specs[name].inputs:
+            if inp != SOURCE:
+                visit(inp, trail + [name])
+        state[name] = 2
+        order.append(name)
+
+    for name in specs:
+        visit(name, [])
+    return order
+
+
+def _parse_targets(path: Path, raw: Mapping, tasks: Mapping[str, TaskSpec]) -> dict[str, tuple[str, ...]]:
+    out: dict[str, tuple[str, ...]] = {}
+    for name, members in raw.items():
+        members = _str_list(f"{path}: targets.{name}", members)
+        for m in members:
+            if m not in tasks and m not in raw:
+                raise PipelineError(f"{path}: targets.{name}: unknown task '{m}'")
+        out[str(name)] = tuple(members)
+    # targets may name other targets: expand to task names
+    def expand(name: str, seen: tuple[str, ...]) -> list[str]:
+        if name in seen:
+            raise PipelineError(f"{path}: targets: cycle {' → '.join(seen + (name,))}")
+        result: list[str] = []
+        for m in out[name]:
+            result.extend(expand(m, seen + (name,)) if m in out and m not in tasks else [m])
+        return result
+    return {name: tuple(expand(name, ())) for name in out}

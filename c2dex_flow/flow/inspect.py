@@ -1,0 +1,167 @@
+"""Status and explanations: which nodes are done, stale or missing, and why."""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from .errors import PipelineError
+from .planner import KeyParts, Node, Session
+
+DONE, STALE, MISSING, ERROR = "done", "stale", "missing", "error"
+
+
+@dataclass
+class Change:
+    kind: str      # code | params | inputs | schema | engine | identity
+    name: str
+    old: Any = None
+    new: Any = None
+
+    def __str__(self) -> str:
+        if self.kind == "code":
+            return f"code: {self.name} {self.old or 'added'} → {self.new or 'removed'}"
+        return f"{self.kind}: {self.name}: {_short(self.old)} → {_short(self.new)}"
+
+
+def _short(value: Any) -> str:
+    text = repr(value) if not isinstance(value, str) else value
+    return text if len(text) <= 60 else text[:57] + "…"
+
+
+@dataclass
+class NodeStatus:
+    node: Node
+    state: str
+    reason: str = ""
+    key: str | None = None
+    last_key: str | None = None
+    changes: list[Change] = field(default_factory=list)
+    key_parts: KeyParts | None = None
+    blocked_by: list[Node] = field(default_factory=list)
+
+
+def diff_parts(old: Mapping[str, Any], new: Mapping[str, Any], old_code: Mapping[str, str],
+               new_code: Mapping[str, str]) -> list[Change]:
+    """What differs between two key recipes, most specific first."""
+    changes: list[Change] = []
+    if old.get("code") != new.get("code"):
+        names = sorted(set(old_code) | set(new_code))
+        detail = [Change("code", n, old_code.get(n), new_code.get(n))
+                  for n in names if old_code.get(n) != new_code.get(n)]
+        changes.extend(detail or [Change("code", "fingerprint", old.get("code"), new.get("code"))])
+    for key in sorted(set(old.get("params", {})) | set(new.get("params", {}))):
+        a, b = old.get("params", {}).get(key), new.get("params", {}).get(key)
+        if a != b:
+            changes.append(Change("params", key, a, b))
+    old_in, new_in = old.get("inputs", {}), new.get("inputs", {})
+    for key in sorted(set(old_in) | set(new_in)):
+        a, b = old_in.get(key), new_in.get(key)
+        if a == b:
+            continue
+        if isinstance(a, Mapping) and isinstance(b, Mapping):
+            labels = [k for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)]
+            changes.append(Change("inputs", key, f"{len(labels)} of {len(b)} changed",
+                                  ", ".join(labels[:5]) + ("…" if len(labels) > 5 else "")))
+        else:
+            changes.append(Change("inputs", key, a, b))
+    for kind in ("schema", "engine"):
+        if old.get(kind) != new.get(kind):
+            changes.append(Change(kind, kind, old.get(kind), new.get(kind)))
+    for kind in ("seq", "variant", "variants", "dataset", "task"):
+        if old.get(kind) != new.get(kind):
+            changes.append(Change("identity", kind, old.get(kind), new.get(kind)))
+    return changes
+
+
+class StatusWalker:
+    """Resolves the current key of each node where its inputs are done, in one pass."""
+
+    def __init__(self, session: Session) -> None:
+        self.session = session
+        self.digests: dict[Node, str] = {}
+        self._refs: dict[tuple[str, str, str], dict[str, str]] = {}
+
+    def last_key(self, node: Node) -> str | None:
+        group = (node.dataset, node.ref_variant, node.task)
+        if group not in self._refs:
+            self._refs[group] = self.session.store.read_refs(*group)
+        return self._refs[group].get(node.label)
+
+    def status(self, node: Node) -> NodeStatus:
+        session = self.session
+        ups = session.upstream(node)
+        flat = [u for v in ups.values() for u in ([v] if isinstance(v, Node) else v.values())]
+        blocked = [u for u in flat if u not in self.digests]
+        last = self.last_key(node)
+        if blocked:
+            state = STALE if last else MISSING
+            return NodeStatus(node, state, "upstream", None, last, blocked_by=blocked)
+        try:
+            kp = session.key_parts(node, self.digests)
+        except (PipelineError, OSError, ValueError) as exc:
+            return NodeStatus(node, ERROR, str(exc).splitlines()[0], None, last)
+        session.remember_key(node, kp.key)
+        manifest = session.store.valid_manifest(node.task, kp.key)
+        if manifest is not None:
+            self.digests[node] = manifest["digest"]
+            return NodeStatus(node, DONE, "", kp.key, last, key_parts=kp)
+        if last is None:
+            return NodeStatus(node, MISSING, "new", kp.key, None, key_parts=kp)
+        if last == kp.key:
+            return NodeStatus(node, STALE, "damaged", kp.key, last, key_parts=kp)
+        old = session.store.read_manifest(node.task, last)
+        if old is None or "parts" not in old:
+            return NodeStatus(node, STALE, "unknown (last artifact removed)", kp.key, last,
+                              key_parts=kp)
+        changes = diff_parts(old["parts"], kp.parts, old.get("code_parts", {}), kp.code_parts)
+        reason = changes[0].kind if changes else "unknown"
+        return NodeStatus(node, STALE, reason, kp.key, last, changes, kp)
+
+    def walk(self, nodes: Sequence[Node]) -> list[NodeStatus]:
+        return [self.status(node) for node in nodes]
+
+
+def status_table(statuses: Sequence[NodeStatus]) -> str:
+    """Per task: done / stale / missing counts, with the reason classes."""
+    tasks: dict[str, Counter] = {}
+    reasons: dict[str, Counter] = {}
+    for s in statuses:
+        tasks.setdefault(s.node.task, Counter())[s.state] += 1
+        if s.state != DONE:
+            reasons.setdefault(s.node.task, Counter())[f"{s.state}:{s.reason}"] += 1
+    width = max([len(t) for t in tasks] + [4])
+    lines = [f"{'task':<{width}}  {'done':>6} {'stale':>6} {'missing':>7} {'error':>5}  why"]
+    for task, counts in tasks.items():
+        why = ", ".join(f"{k} ×{n}" for k, n in reasons.get(task, Counter()).most_common(4))
+        lines.append(f"{task:<{width}}  {counts[DONE]:>6} {counts[STALE]:>6} "
+                     f"{counts[MISSING]:>7} {counts[ERROR]:>5}  {why}")
+    return "\n".join(lines)
+
+
+def explain_text(status: NodeStatus) -> str:
+    lines = [f"{status.node}: {status.state}" + (f" ({status.reason})" if status.reason else "")]
+    if status.key:
+        lines.append(f"  key now:      {status.key}")
+    lines.append(f"  key last run: {status.last_key or '(never run)'}")
+    if status.blocked_by:
+        names = sorted({str(n) for n in status.blocked_by})
+        lines.append(f"  waits for {len(status.blocked_by)} upstream run(s) not done: "
+                     + "; ".join(names[:3]) + ("…" if len(names) > 3 else ""))
+    if status.key_parts is not None:
+        parts = status.key_parts.parts
+        lines.append("  key parts:")
+        lines.append(f"    code:   {parts['code']} ({len(status.key_parts.code_parts)} functions)")
+        lines.append(f"    params: {parts['params']}")
+        for name, value in parts["inputs"].items():
+            shown = value if isinstance(value, str) else f"{len(value)} artifacts"
+            lines.append(f"    input {name}: {shown}")
+        lines.append(f"    schema: {parts['schema']}")
+    if status.changes:
+        lines.append("  changed since last run:")
+        lines.extend(f"    {c}" for c in status.changes)
+    elif status.state == DONE and status.last_key and status.last_key != status.key:
+        lines.append("  (done under the current key; the last run used another key)")
+    return "\n".join(lines)

@@ -1,0 +1,227 @@
+"""Nodes of the DAG (task × dataset × sequence × variant) and their content-derived keys."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import c2dex_flow
+
+from . import params as P
+from . import plugins
+from .codehash import CodeIndex
+from .config import SOURCE, Pipeline, TaskSpec
+from .errors import PipelineError
+from .hashing import StatCache, digest_value
+from .store import Store
+from .worker import Job
+
+ENGINE_KEY_VERSION = 1  # bump when the key recipe itself changes
+AGGREGATE_LABEL = "*"
+
+
+@dataclass(frozen=True)
+class Node:
+    task: str
+    dataset: str
+    seq: str | None = None            # set for sequence tasks
+    variant: str | None = None        # set for sequence and aggregate tasks
+    variants: tuple[str, ...] = ()    # set for report tasks (they span variants)
+
+    @property
+    def label(self) -> str:
+        return self.seq if self.seq is not None else AGGREGATE_LABEL
+
+    @property
+    def ref_variant(self) -> str:
+        return self.variant if self.variant is not None else "+".join(self.variants)
+
+    def __str__(self) -> str:
+        where = self.seq if self.seq is not None else "(all sequences)"
+        return f"{self.task} [{self.dataset}/{where}/{self.ref_variant}]"
+
+
+@dataclass
+class KeyParts:
+    key: str
+    parts: dict[str, Any]
+    code_parts: dict[str, str]
+
+
+class Session:
+    """One pipeline with its store, code index and source digests, for one command."""
+
+    def __init__(self, pipeline: Pipeline) -> None:
+        self.pipeline = pipeline
+        self.store = Store(pipeline.cache_dir)
+        self.code = CodeIndex({
+            "c2dex_flow": Path(c2dex_flow.__file__).parent,
+            plugins.TASKS_PACKAGE: pipeline.tasks_dir,
+            plugins.DATASETS_PACKAGE: pipeline.datasets_dir,
+        })
+        self.stat_cache = StatCache(pipeline.cache_dir / "statcache.json")
+        self._params: dict[str, dict] = {}
+        self._sequences: dict[str, list[str]] = {}
+        self._sources: dict[tuple[str, str], tuple[dict[str, str], str]] = {}
+        self._chosen: dict[str, list[str]] = {}  # dataset → sequences selected for this command
+        self._key_of: dict[Node, str] = {}  # resolved keys (jobs name their inputs by key)
+
+    # -- datasets -----------------------------------------------------------------------
+    def dataset_options(self, dataset: str) -> dict[str, Any]:
+        spec = self.pipeline.dataset(dataset)
+        options = dict(spec.options)
+        if "root" in options:
+            options["root"] = str((self.pipeline.root / str(options["root"])).resolve())
+        return options
+
+    def adapter(self, dataset: str):
+        return plugins.load_adapter(self.pipeline.datasets_dir, self.pipeline.dataset(dataset).adapter)
+
+    def sequences(self, dataset: str) -> list[str]:
+        if dataset not in self._sequences:
+            adapter = self.adapter(dataset)
+            if not hasattr(adapter, "sequences"):
+                raise PipelineError(f"{adapter.__file__}: dataset adapter has no sequences(options)")
+            seqs = [str(s) for s in adapter.sequences(self.dataset_options(dataset))]
+            self._sequences[dataset] = seqs
+        return self._sequences[dataset]
+
+    def source(self, dataset: str, seq: str) -> tuple[dict[str, str], str]:
+        """(files, digest) of a sequence's raw inputs, via the adapter's sources()."""
+        cache_key = (dataset, seq)
+        if cache_key not in self._sources:
+            spec = self.pipeline.dataset(dataset)
+            adapter = self.adapter(dataset)
+            options = self.dataset_options(dataset)
+            files = {str(k): str(v) for k, v in (adapter.sources(seq, options)
+                                                  if hasattr(adapter, "sources") else {}).items()}
+            digests = {name: self.stat_cache.digest(Path(path)) for name, path in files.items()}
+            adapter_code = self.code.module_fingerprint(Path(adapter.__file__))
+            digest = digest_value({"adapter": spec.adapter, "code": adapter_code, "files": digests,
+                                   "options": {k: v for k, v in spec.options.items() if k != "root"}})
+            self._sources[cache_key] = (files, digest)
+        return self._sources[cache_key]
+
+    # -- nodes --------------------------------------------------------------------------
+    def nodes(self, task_names: Sequence[str], dataset: str, seqs: Sequence[str] | None,
+              variants: Sequence[str]) -> list[Node]:
+        """Nodes for the named tasks/targets and all they read, in topological order."""
+        pipeline = self.pipeline
+        all_seqs = self.sequences(dataset)
+        if seqs:
+            unknown = [s for s in seqs if s not in all_seqs]
+            if unknown:
+                raise PipelineError(f"dataset '{dataset}': unknown sequence(s) {', '.join(unknown)}")
+        chosen = list(seqs) if seqs else all_seqs
+        for v in variants:
+            pipeline.variant_params(v)
+        out: list[Node] = []
+        for name in pipeline.upstream_closure(task_names):
+            spec = pipeline.tasks[name]
+            if spec.scope == "sequence":
+                out.extend(Node(name, dataset, s, v) for v in variants for s in chosen)
+            elif spec.scope == "aggregate":
+                out.extend(Node(name, dataset, None, v) for v in variants)
+            else:
+                out.append(Node(name, dataset, None, None, tuple(variants)))
+        self._chosen[dataset] = chosen
+        return out
+
+    def chosen_sequences(self, dataset: str) -> list[str]:
+        return self._chosen.get(dataset) or self.sequences(dataset)
+
+    def upstream(self, node: Node) -> dict[str, Node | dict[str, Node]]:
+        """The nodes a node reads, by input name (fan-in inputs as {label: node})."""
+        spec = self.pipeline.tasks[node.task]
+        seqs = self.chosen_sequences(node.dataset)
+        out: dict[str, Node | dict[str, Node]] = {}
+        for name in spec.inputs:
+            if name == SOURCE:
+                continue
+            up = self.pipeline.tasks[name]
+            if spec.scope == "sequence":
+                out[name] = Node(name, node.dataset, node.seq, node.variant)
+            elif spec.scope == "aggregate":
+                out[name] = ({s: Node(name, node.dataset, s, node.variant) for s in seqs}
+                             if up.scope == "sequence" else
+                             Node(name, node.dataset, None, node.variant))
+            else:  # report: over variants (and sequences)
+                if up.scope == "sequence":
+                    out[name] = {f"{v}/{s}": Node(name, node.dataset, s, v)
+                                 for v in node.variants for s in seqs}
+                elif up.scope == "aggregate":
+                    out[name] = {v: Node(name, node.dataset, None, v) for v in node.variants}
+                else:
+                    out[name] = Node(name, node.dataset, None, None, node.variants)
+        return out
+
+    # -- keys ---------------------------------------------------------------------------
+    def param_values(self, spec: TaskSpec, node: Node) -> dict[str, Any]:
+        variant = node.variant if node.variant is not None else self.pipeline.default_variants[0]
+        if node.variant is None and node.variants:
+            variant = node.variants[0]
+        if variant not in self._params:
+            self._params[variant] = self.pipeline.variant_params(variant)
+        tree = self._params[variant]
+        return {key: P.lookup(tree, key) for key in spec.params}
+
+    def code_fingerprint(self, spec: TaskSpec) -> tuple[str, dict[str, str]]:
+        if spec.version is not None:
+            return f"version:{spec.version}", {}
+        return self.code.fingerprint(spec.module_path, spec.func_name)
+
+    def key_parts(self, node: Node, digests: Mapping[Node, str]) -> KeyParts:
+        """The key of a node from the content digests of the nodes it reads."""
+        spec = self.pipeline.tasks[node.task]
+        code, code_parts = self.code_fingerprint(spec)
+        inputs: dict[str, Any] = {}
+        if SOURCE in spec.inputs:
+            inputs[SOURCE] = self.source(node.dataset, node.seq)[1]
+        for name, up in self.upstream(node).items():
+            if isinstance(up, Node):
+                inputs[name] = digests[up]
+            else:
+                inputs[name] = {label: digests[n] for label, n in up.items()}
+        parts: dict[str, Any] = {
+            "engine": ENGINE_KEY_VERSION, "task": node.task, "code": code,
+            "schema": spec.schema, "params": self.param_values(spec, node),
+            "dataset": node.dataset, "inputs": inputs,
+        }
+        if spec.scope == "sequence":
+            parts["seq"] = node.seq
+        elif spec.scope == "aggregate":
+            parts["variant"] = node.variant
+        else:
+            parts["variants"] = list(node.variants)
+        return KeyParts(digest_value(parts), parts, code_parts)
+
+    def job(self, node: Node, kp: KeyParts) -> Job:
+        spec = self.pipeline.tasks[node.task]
+        refs: dict[str, Any] = {}
+        for name, up in self.upstream(node).items():
+            if isinstance(up, Node):
+                refs[name] = (up.task, self._key_of[up])
+            else:
+                refs[name] = {label: (n.task, self._key_of[n]) for label, n in up.items()}
+        source = None
+        if SOURCE in spec.inputs:
+            files, _ = self.source(node.dataset, node.seq)
+            source = {"files": files, "options": self.dataset_options(node.dataset),
+                      "adapter": self.pipeline.dataset(node.dataset).adapter}
+        p = self.pipeline
+        return Job(task=node.task, key=kp.key, module_path=str(spec.module_path),
+                   func_name=spec.func_name, tasks_dir=str(p.tasks_dir),
+                   datasets_dir=str(p.datasets_dir), cache_dir=str(p.cache_dir), root=str(p.root),
+                   dataset=node.dataset, seq=node.seq, variant=node.variant,
+                   params=self.param_values(spec, node), inputs=refs, schema=spec.schema,
+                   parts=kp.parts, code_parts=kp.code_parts, variants=node.variants,
+                   source=source, cpu=spec.resources.cpu,
+                   gpu=spec.resources.gpu)
+
+    def remember_key(self, node: Node, key: str) -> None:
+        self._key_of[node] = key
+
+    def close(self) -> None:
+        self.stat_cache.save()

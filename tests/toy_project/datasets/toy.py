@@ -1,0 +1,11 @@
+"""Toy dataset: one text file per sequence holding a number."""
+
+from pathlib import Path
+
+
+def sequences(options):
+    return sorted(p.stem for p in Path(options["root"]).glob("*.txt"))
+
+
+def sources(seq, options):
+    return {"value": Path(options["root"]) / f"{seq}.txt"}
