@@ -47,16 +47,18 @@ def _node_hash(node: ast.AST) -> str:
 def _referenced(node: ast.AST) -> list[tuple[str, ...]]:
     """Name chains a node loads: `a`, `a.b.c` → ("a",), ("a", "b", "c")."""
     chains: list[tuple[str, ...]] = []
-    for sub in ast.walk(node):
-        if isinstance(sub, ast.Attribute):
+    inner: set[int] = set()  # nodes inside a longer chain: `a` and `a.b` within `a.b.c`
+    for sub in ast.walk(node):  # parents are visited before their children
+        if isinstance(sub, ast.Attribute) and id(sub) not in inner:
             parts: list[str] = []
             cur: ast.AST = sub
             while isinstance(cur, ast.Attribute):
                 parts.append(cur.attr)
                 cur = cur.value
+                inner.add(id(cur))
             if isinstance(cur, ast.Name):
                 chains.append((cur.id, *reversed(parts)))
-        elif isinstance(sub, ast.Name) and isinstance(sub.ctx, ast.Load):
+        elif isinstance(sub, ast.Name) and isinstance(sub.ctx, ast.Load) and id(sub) not in inner:
             chains.append((sub.id,))
     return chains
 

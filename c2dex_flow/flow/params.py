@@ -10,7 +10,7 @@ import yaml
 
 from .errors import PipelineError
 
-_MISSING = object()
+_MISSING = object()  # sentinel: no default given
 
 
 def flatten(tree: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -38,7 +38,11 @@ def lookup(tree: Mapping[str, Any], dotted: str, default: Any = _MISSING) -> Any
 
 
 def has_key(tree: Mapping[str, Any], dotted: str) -> bool:
-    return lookup(tree, dotted, _MISSING) is not _MISSING
+    try:
+        lookup(tree, dotted)
+    except KeyError:
+        return False
+    return True
 
 
 def assign(tree: dict[str, Any], dotted: str, value: Any) -> None:
@@ -93,9 +97,9 @@ def overlay(defaults: Mapping[str, Any], overrides: Mapping[str, Any], where: st
     """Defaults with dotted-key overrides applied, each checked for existence and type."""
     tree = copy.deepcopy(dict(defaults))
     for key, value in overrides.items():
-        current = lookup(tree, key, _MISSING)
-        if current is _MISSING:
+        if not has_key(tree, key):
             raise PipelineError(f"{where}: {key}: unknown parameter")
+        current = lookup(tree, key)
         value = check_type(where, key, current, value)
         if isinstance(current, Mapping) and isinstance(value, Mapping):
             for sub, subvalue in flatten(value).items():

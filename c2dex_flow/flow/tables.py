@@ -71,7 +71,7 @@ def write_table(path: Path | str, columns: Mapping[str, Any],
     table = pa.table(arrays).replace_schema_metadata(meta or None)
     float_leaves = []
     for name, arr in arrays.items():
-        storage_type = arr.type.storage_type if isinstance(arr.type, pa.ExtensionType) else arr.type
+        storage_type = getattr(arr.type, "storage_type", arr.type)  # tensor → fixed list
         leaf = storage_type.value_type if pa.types.is_fixed_size_list(storage_type) else storage_type
         if pa.types.is_floating(leaf) and not pa.types.is_float16(leaf):
             float_leaves.append(f"{name}.list.element" if leaf is not storage_type else name)

@@ -1,0 +1,71 @@
+"""Shared fixtures: a fresh copy of the toy pipeline, driven through the real `c2dex` CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+TOY = Path(__file__).parent / "toy_project"
+N_SEQ = 20
+
+
+class ToyProject:
+    def __init__(self, root: Path) -> None:
+        self.root = root
+
+    def c2dex(self, *args: str, env: dict | None = None, check: bool = True,
+              timeout: float = 300) -> subprocess.CompletedProcess:
+        full_env = {**os.environ, **(env or {})}
+        proc = subprocess.run([sys.executable, "-m", "c2dex_flow.cli", *args], cwd=self.root,
+                              env=full_env, capture_output=True, text=True, timeout=timeout)
+        if check and proc.returncode != 0:
+            raise AssertionError(f"c2dex {' '.join(args)} exited {proc.returncode}:\n"
+                                 f"{proc.stdout}\n{proc.stderr}")
+        return proc
+
+    def popen(self, *args: str, env: dict | None = None) -> subprocess.Popen:
+        return subprocess.Popen([sys.executable, "-m", "c2dex_flow.cli", *args], cwd=self.root,
+                                env={**os.environ, **(env or {})}, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, start_new_session=True)
+
+    def log(self) -> list[tuple[str, str]]:
+        path = self.root / "compute.log"
+        if not path.exists():
+            return []
+        return [tuple(line.split()[:2]) for line in path.read_text().splitlines()]
+
+    def clear_log(self) -> None:
+        (self.root / "compute.log").unlink(missing_ok=True)
+
+    def computed(self) -> Counter:
+        """How many times each task ran since the log was cleared."""
+        counts = Counter(task for task, _ in self.log())
+        self.clear_log()
+        return counts
+
+    def status(self, *args: str) -> list[dict]:
+        out = self.c2dex("status", "--json", *args).stdout
+        return [json.loads(line) for line in out.splitlines()]
+
+    def edit(self, rel: str, old: str, new: str) -> None:
+        path = self.root / rel
+        text = path.read_text()
+        assert old in text, f"{old!r} not in {rel}"
+        path.write_text(text.replace(old, new))
+
+
+@pytest.fixture
+def toy(tmp_path: Path) -> ToyProject:
+    root = tmp_path / "toy"
+    shutil.copytree(TOY, root, ignore=shutil.ignore_patterns("__pycache__"))
+    (root / "data").mkdir()
+    for i in range(N_SEQ):
+        (root / "data" / f"s{i:02d}.txt").write_text(f"{i}\n")
+    return ToyProject(root)
