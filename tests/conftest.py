@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-TOY = Path(__file__).parent / "toy_project"
+TOY = Path(__file__).resolve().parents[1] / "examples" / "toy"
 N_SEQ = 20
 
 

@@ -6,6 +6,7 @@ import hashlib
 import json
 import math
 import os
+import stat
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,12 @@ def _canonical(value: Any) -> Any:
 
 
 def canonical_json(value: Any) -> str:
-    return json.dumps(_canonical(value), sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    try:  # fast path: plain JSON data (the usual case for key parts)
+        return json.dumps(value, sort_keys=True, separators=(",", ":"), ensure_ascii=False,
+                          allow_nan=False)
+    except (TypeError, ValueError):
+        return json.dumps(_canonical(value), sort_keys=True, separators=(",", ":"),
+                          ensure_ascii=False)
 
 
 def digest_value(value: Any) -> str:
@@ -85,20 +91,19 @@ class StatCache:
         return self._entries
 
     def digest(self, path: Path) -> str:
-        path = Path(path)
+        key = os.path.abspath(path)
         try:
-            st = path.stat()
+            st = os.stat(key)
         except FileNotFoundError:
             raise FileNotFoundError(f"{path}: source file not found") from None
-        if path.is_dir():
-            return self.digest_dir(path)
+        if stat.S_ISDIR(st.st_mode):
+            return self.digest_dir(Path(path))
         entries = self._load()
-        key = str(path.resolve())
         sig = [st.st_size, st.st_mtime_ns, st.st_ino]
         hit = entries.get(key)
         if hit is not None and hit[:3] == sig:
             return hit[3]
-        value = file_sha256(path)
+        value = file_sha256(Path(path))
         entries[key] = [*sig, value]
         self._dirty = True
         return value

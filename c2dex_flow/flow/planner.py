@@ -67,17 +67,27 @@ class Session:
         self._sources: dict[tuple[str, str], tuple[dict[str, str], str]] = {}
         self._chosen: dict[str, list[str]] = {}  # dataset → sequences selected for this command
         self._key_of: dict[Node, str] = {}  # resolved keys (jobs name their inputs by key)
+        self._adapters: dict[str, Any] = {}
+        self._options: dict[str, dict[str, Any]] = {}
+        self._code: dict[str, tuple[str, dict[str, str]]] = {}
+        self._upstream: dict[Node, dict[str, Node | dict[str, Node]]] = {}
 
     # -- datasets -----------------------------------------------------------------------
     def dataset_options(self, dataset: str) -> dict[str, Any]:
-        spec = self.pipeline.dataset(dataset)
-        options = dict(spec.options)
-        if "root" in options:
-            options["root"] = str((self.pipeline.root / str(options["root"])).resolve())
-        return options
+        if dataset not in self._options:
+            options = dict(self.pipeline.dataset(dataset).options)
+            if "root" in options:
+                options["root"] = str((self.pipeline.root / str(options["root"])).resolve())
+            self._options[dataset] = options
+        return self._options[dataset]
 
     def adapter(self, dataset: str):
-        return plugins.load_adapter(self.pipeline.datasets_dir, self.pipeline.dataset(dataset).adapter)
+        if dataset not in self._adapters:
+            spec = self.pipeline.dataset(dataset)
+            adapter = plugins.load_adapter(self.pipeline.datasets_dir, spec.adapter)
+            code = self.code.module_fingerprint(Path(adapter.__file__))
+            self._adapters[dataset] = (adapter, code)
+        return self._adapters[dataset][0]
 
     def sequences(self, dataset: str) -> list[str]:
         if dataset not in self._sequences:
@@ -98,7 +108,7 @@ class Session:
             files = {str(k): str(v) for k, v in (adapter.sources(seq, options)
                                                   if hasattr(adapter, "sources") else {}).items()}
             digests = {name: self.stat_cache.digest(Path(path)) for name, path in files.items()}
-            adapter_code = self.code.module_fingerprint(Path(adapter.__file__))
+            adapter_code = self._adapters[dataset][1]
             digest = digest_value({"adapter": spec.adapter, "code": adapter_code, "files": digests,
                                    "options": {k: v for k, v in spec.options.items() if k != "root"}})
             self._sources[cache_key] = (files, digest)
@@ -134,6 +144,11 @@ class Session:
 
     def upstream(self, node: Node) -> dict[str, Node | dict[str, Node]]:
         """The nodes a node reads, by input name (fan-in inputs as {label: node})."""
+        if node not in self._upstream:
+            self._upstream[node] = self._find_upstream(node)
+        return self._upstream[node]
+
+    def _find_upstream(self, node: Node) -> dict[str, Node | dict[str, Node]]:
         spec = self.pipeline.tasks[node.task]
         seqs = self.chosen_sequences(node.dataset)
         out: dict[str, Node | dict[str, Node]] = {}
@@ -168,9 +183,10 @@ class Session:
         return {key: P.lookup(tree, key) for key in spec.params}
 
     def code_fingerprint(self, spec: TaskSpec) -> tuple[str, dict[str, str]]:
-        if spec.version is not None:
-            return f"version:{spec.version}", {}
-        return self.code.fingerprint(spec.module_path, spec.func_name)
+        if spec.name not in self._code:
+            self._code[spec.name] = ((f"version:{spec.version}", {}) if spec.version is not None
+                                     else self.code.fingerprint(spec.module_path, spec.func_name))
+        return self._code[spec.name]
 
     def key_parts(self, node: Node, digests: Mapping[Node, str]) -> KeyParts:
         """The key of a node from the content digests of the nodes it reads."""

@@ -34,14 +34,19 @@ class Store:
         self.locks = self.root / "locks"
         self.refs = self.root / "refs"
         self._manifests: dict[str, dict | None] = {}
+        self._objects = str(self.objects)
 
     # -- paths --------------------------------------------------------------------------
     def artifact_dir(self, task: str, key: str) -> Path:
-        return self.objects / task / key[:2] / key
+        return Path(self.artifact_path(task, key))
+
+    def artifact_path(self, task: str, key: str) -> str:
+        """The artifact folder as a string (hot path: no pathlib)."""
+        return f"{self._objects}/{task}/{key[:2]}/{key}"
 
     # -- reading ------------------------------------------------------------------------
     def read_manifest(self, task: str, key: str) -> dict | None:
-        path = self.artifact_dir(task, key) / MANIFEST
+        path = f"{self.artifact_path(task, key)}/{MANIFEST}"
         try:
             with open(path) as f:
                 return json.load(f)
@@ -68,16 +73,16 @@ class Store:
         """What is wrong with an artifact's files, or None if nothing."""
         if "damaged" in manifest:
             return manifest["damaged"]
-        folder = self.artifact_dir(task, key)
+        folder = self.artifact_path(task, key)
         for name, info in manifest.get("files", {}).items():
-            path = folder / name
+            path = f"{folder}/{name}"
             try:
-                st = path.stat()
+                st = os.stat(path)
             except FileNotFoundError:
                 return f"{path}: missing"
             if not deep and st.st_size == info["size"] and st.st_mtime_ns == info["mtime_ns"]:
                 continue
-            if st.st_size != info["size"] or file_sha256(path) != info["sha256"]:
+            if st.st_size != info["size"] or file_sha256(Path(path)) != info["sha256"]:
                 return f"{path}: contents do not match the manifest digest"
         return None
 

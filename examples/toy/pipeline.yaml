@@ -1,4 +1,4 @@
-# A toy pipeline of four tasks used by the engine tests (tests/test_engine_*.py).
+# A toy pipeline of four tasks used by the engine tests (also the engine tests: tests/test_engine_*.py).
 paths: {tasks: tasks, datasets: datasets, cache: cache, results: results}
 datasets:
   toy:
