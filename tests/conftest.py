@@ -64,7 +64,8 @@ class ToyProject:
 @pytest.fixture
 def toy(tmp_path: Path) -> ToyProject:
     root = tmp_path / "toy"
-    shutil.copytree(TOY, root, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copytree(TOY, root, ignore=shutil.ignore_patterns(
+        "__pycache__", "data", "cache", "results", "compute.log"))
     (root / "data").mkdir()
     for i in range(N_SEQ):
         (root / "data" / f"s{i:02d}.txt").write_text(f"{i}\n")

@@ -21,7 +21,8 @@ def _error(toy, old: str, new: str, overrides=()) -> str:
 
 def test_valid_pipeline_loads(toy):
     p = load_pipeline(toy.root / "pipeline.yaml")
-    assert list(p.tasks) == ["load", "transform", "combine", "summary"]
+    assert list(p.tasks) == ["load", "transform", "combine", "summary", "compare"]
+    assert p.tasks["compare"].scope == "report" and p.default_targets == ("all",)
     assert p.variant_params("shifted")["combine"]["offset"] == 5.0
     assert p.tasks["summary"].scope == "aggregate"
 

@@ -147,3 +147,22 @@ def test_gc_keeps_reachable_and_drops_old_versions(toy):
     toy.clear_log()
     toy.c2dex("run")
     assert toy.computed() == {}
+
+
+def test_report_spans_variants_and_reuses_their_aggregates(toy):
+    toy.c2dex("run", "report", "--variant", "base", "--variant", "shifted")
+    assert toy.computed() == {"load": N_SEQ, "transform": N_SEQ, "combine": 2 * N_SEQ,
+                              "summary": 2, "compare": 1}
+    rows = (toy.root / "results/toy/compare.csv").read_text().splitlines()
+    assert rows[0] == "variant,seq,total" and len(rows) == 1 + 2 * N_SEQ
+    assert "base,s03,40.0" in rows and "shifted,s03,56.0" in rows
+    toy.c2dex("run", "report", "--variant", "base")  # another variant set: another report
+    assert toy.computed() == {"compare": 1}
+    explain = toy.c2dex("explain", "summary", "--variant", "shifted").stdout
+    assert "summary [toy/(all sequences)/shifted]: done" in explain
+
+
+def test_progress_bar_shows_per_task_counts(toy):
+    proc = toy.c2dex("run", "--progress", "-j", "2")
+    assert "task/s" in proc.stderr or "task]" in proc.stderr
+    assert "all done" in proc.stderr

@@ -69,6 +69,7 @@ class Pipeline:
     results_dir: Path
     default_dataset: str | None = None
     default_variants: tuple[str, ...] = (BASE_VARIANT,)
+    default_targets: tuple[str, ...] = ()  # what `c2dex run` runs when nothing is named
     overrides: dict[str, Any] = field(default_factory=dict)
 
     def variant_params(self, variant: str) -> dict[str, Any]:
@@ -98,6 +99,8 @@ class Pipeline:
         return [name for name in self.tasks if name in wanted]
 
     def expand_names(self, names: Sequence[str]) -> list[str]:
+        if not names and self.default_targets:
+            names = self.default_targets
         if not names:
             return list(self.tasks)
         out: list[str] = []
@@ -181,11 +184,22 @@ def _build(path: Path, raw: Mapping, overrides: Sequence[str]) -> Pipeline:
     for v in default_variants:
         if v not in variants:
             raise PipelineError(f"{path}: defaults.variants: unknown variant '{v}'")
+    default_targets = defaults.get("targets", [])
+    if isinstance(default_targets, str):
+        default_targets = [default_targets]
+    for t in default_targets:
+        if t not in targets and t not in tasks:
+            raise PipelineError(f"{path}: defaults.targets: unknown task or target '{t}'")
+    unknown = set(defaults) - {"dataset", "variants", "targets"}
+    if unknown:
+        raise PipelineError(f"{path}: defaults.{sorted(unknown)[0]}: unknown field "
+                            "(allowed: dataset, targets, variants)")
     return Pipeline(path=path, root=root, datasets=datasets, params=params, variants=variants,
                     tasks=tasks, targets=targets, tasks_dir=folder["tasks"],
                     datasets_dir=folder["datasets"], cache_dir=folder["cache"],
                     results_dir=folder["results"], default_dataset=default_dataset,
                     default_variants=tuple(default_variants),
+                    default_targets=tuple(default_targets),
                     overrides={**set_params, **{f"datasets.{k}": v for k, v in set_data.items()}})
 
 

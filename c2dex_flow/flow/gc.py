@@ -40,7 +40,8 @@ def _reachable(session: Session) -> set[str]:
             if not all(v in pipeline.variants for v in variants):
                 continue
             walker = StatusWalker(session)
-            for status in walker.walk(session.nodes([], dataset, None, list(variants))):
+            for status in walker.walk(session.nodes(list(pipeline.tasks), dataset, None,
+                                                    list(variants))):
                 if status.state == DONE and status.key:
                     keep.add(status.key)
     return keep

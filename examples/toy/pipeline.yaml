@@ -28,5 +28,12 @@ tasks:
     inputs: [combine]
     params: [summary.precision]
     export: {summary.csv: "results/{dataset}/{variant}/summary.csv"}
+  compare:
+    fn: tasks/toy.py:compare
+    scope: report
+    inputs: [summary]
+    export: {compare.csv: "results/{dataset}/compare.csv"}
+defaults: {targets: [all]}
 targets:
   all: [summary]
+  report: [compare]

@@ -48,3 +48,12 @@ def summary(ctx):
         "seq,total\n" + "".join(f"{s},{v}\n" for s, v in rows))
     ctx.out.write_table("table", {"seq": [s for s, _ in rows],
                                   "total": np.array([v for _, v in rows])})
+
+
+def compare(ctx):
+    _log(ctx)
+    lines = ["variant,seq,total"]
+    for variant, art in sorted(ctx.input("summary").items()):
+        t = art.table()
+        lines += [f"{variant},{s},{v}" for s, v in zip(t["seq"], t["total"], strict=True)]
+    ctx.out.path("compare.csv").write_text("\n".join(lines) + "\n")
