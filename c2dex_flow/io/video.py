@@ -1,0 +1,128 @@
+"""Video decoding and frame extraction (OpenCV), with the checks a pipeline needs.
+
+A truncated file, an unreadable file, or a frame count that disagrees with the
+perception outputs is a `FormatError` naming the file; nothing is silently dropped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import FormatError
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    path: Path
+    n_frames: int        # from the container header
+    fps: float
+    width: int
+    height: int
+
+
+def _capture(path: Path):
+    import cv2
+
+    if not Path(path).is_file():
+        raise FormatError(path, "video file not found")
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise FormatError(path, _why_unreadable(Path(path)))
+    return cap
+
+
+def _why_unreadable(path: Path) -> str:
+    head = path.read_bytes()[:12]
+    if path.stat().st_size == 0:
+        return "empty file"
+    if head[4:8] == b"ftyp" and b"moov" not in path.read_bytes():
+        return "truncated: the MP4 index (moov atom) is missing, the file was cut short"
+    return "cannot open as a video (unknown container or codec)"
+
+
+def probe_video(path: Path | str) -> VideoInfo:
+    import cv2
+
+    path = Path(path)
+    cap = _capture(path)
+    try:
+        info = VideoInfo(path, int(cap.get(cv2.CAP_PROP_FRAME_COUNT)), float(cap.get(cv2.CAP_PROP_FPS)),
+                         int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
+    finally:
+        cap.release()
+    if info.width <= 0 or info.height <= 0:
+        raise FormatError(path, "video has no frames of positive size")
+    return info
+
+
+def iter_frames(path: Path | str) -> Iterator[tuple[int, float, np.ndarray]]:
+    """(index, timestamp in s, BGR uint8 image) for each decoded frame."""
+    import cv2
+
+    cap = _capture(Path(path))
+    try:
+        index = 0
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            yield index, cap.get(cv2.CAP_PROP_POS_MSEC) / 1000.0, frame
+            index += 1
+    finally:
+        cap.release()
+
+
+def read_video(path: Path | str, check_truncation: bool = True) -> tuple[VideoInfo, np.ndarray]:
+    """All frames as a (T, H, W, 3) BGR array, checked against the header's frame count."""
+    info = probe_video(path)
+    frames = [f for _, _, f in iter_frames(path)]
+    if not frames:
+        raise FormatError(path, "no frame could be decoded")
+    if check_truncation and info.n_frames > 0 and len(frames) < info.n_frames:
+        raise FormatError(path, f"truncated: header says {info.n_frames} frames, decoded {len(frames)}")
+    return info, np.stack(frames)
+
+
+def write_video(path: Path | str, frames: np.ndarray, fps: float) -> Path:
+    """Write (T, H, W, 3) BGR uint8 frames as an MPEG-4 mp4 that OpenCV decodes."""
+    import cv2
+
+    path = Path(path)
+    frames = np.asarray(frames)
+    if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
+        raise ValueError(f"{path}: frames must be (T, H, W, 3) uint8, got {frames.shape} {frames.dtype}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    height, width = frames.shape[1:3]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (width, height))
+    if not writer.isOpened():
+        raise FormatError(path, "OpenCV cannot open an mp4 writer")
+    try:
+        for frame in frames:
+            writer.write(np.ascontiguousarray(frame))
+    finally:
+        writer.release()
+    return path
+
+
+def frame_digest(frame: np.ndarray) -> str:
+    return hashlib.sha256(np.ascontiguousarray(frame).tobytes()).hexdigest()[:16]
+
+
+def match_frame_count(video: Path | str, n_video: int, n_expected: int, source: str,
+                      resample: bool = False) -> np.ndarray:
+    """Indices of the video frames that correspond to the perception's frames.
+
+    Equal counts map one to one. Otherwise this is an error, unless `resample` is set,
+    when each perception frame takes the nearest video frame in time (uniform spacing).
+    """
+    if n_video == n_expected:
+        return np.arange(n_video)
+    if not resample:
+        raise FormatError(video, f"{n_video} frames but {source} has {n_expected} "
+                                 "(set frames.resample: true to resample)")
+    return np.rint(np.linspace(0, n_video - 1, n_expected)).astype(np.int64)
