@@ -20,6 +20,7 @@ import numpy as np
 import yaml
 
 from .errors import FormatError
+from .poses import pose_matrix, quat_xyzw_to_matrix
 
 YCB_CLASSES = {
     1: "002_master_chef_can", 2: "003_cracker_box", 3: "004_sugar_box", 4: "005_tomato_soup_can",
@@ -139,15 +140,9 @@ class DexYCBSequence:
 
     def object_poses(self) -> tuple[np.ndarray, np.ndarray]:
         """(T, n_obj, 4, 4) object→world, and (T, n_obj) validity."""
-        from scipy.spatial.transform import Rotation
-
         pose_y = self._pose_npz()["pose_y"].astype(np.float64)
         valid = ~np.all(np.isclose(pose_y, _MISSING_OBJECT), axis=-1)
-        out = np.tile(np.eye(4), (*pose_y.shape[:2], 1, 1))
-        out[..., :3, :3] = Rotation.from_quat(pose_y[..., :4].reshape(-1, 4)).as_matrix().reshape(
-            *pose_y.shape[:2], 3, 3)  # scipy's order is xyzw, DexYCB's too
-        out[..., :3, 3] = pose_y[..., 4:]
-        return out, valid
+        return pose_matrix(quat_xyzw_to_matrix(pose_y[..., :4]), pose_y[..., 4:]), valid
 
     def hand_pca(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """global axis-angle (T,3), PCA coefficients (T,45), translation (T,3), validity (T,)."""
