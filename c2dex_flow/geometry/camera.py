@@ -9,8 +9,8 @@ import numpy as np
 
 @dataclass(frozen=True)
 class PinholeCamera:
-    K: np.ndarray              # (3, 3) intrinsics
-    world_to_cam: np.ndarray   # (4, 4) extrinsics: x_cam = R x_world + t
+    K: np.ndarray  # (3, 3) intrinsics
+    world_to_cam: np.ndarray  # (4, 4) extrinsics: x_cam = R x_world + t
     width: int
     height: int
 
@@ -44,8 +44,9 @@ def intrinsics_from_fov(width: int, height: int, fov_x_deg: float) -> np.ndarray
     return np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]], np.float64)
 
 
-def look_at(eye: np.ndarray, target: np.ndarray,
-            up: tuple[float, float, float] = (0.0, 0.0, 1.0)) -> np.ndarray:
+def look_at(
+    eye: np.ndarray, target: np.ndarray, up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+) -> np.ndarray:
     """World → camera (OpenCV axes) for a camera at `eye` looking at `target`."""
     eye, target, up = (np.asarray(v, np.float64) for v in (eye, target, up))
     z = target - eye

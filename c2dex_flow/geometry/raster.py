@@ -16,19 +16,20 @@ import numpy as np
 from .camera import PinholeCamera
 
 NEAR = 1e-3  # metres: triangles with a vertex closer than this are dropped
-_SHIFT = 4   # sub-pixel bits for cv2 polygon filling
+_SHIFT = 4  # sub-pixel bits for cv2 polygon filling
 
 
 @dataclass
 class ShadedMesh:
-    vertices: np.ndarray   # (V, 3) world
-    faces: np.ndarray      # (F, 3)
+    vertices: np.ndarray  # (V, 3) world
+    faces: np.ndarray  # (F, 3)
     color: tuple[float, float, float]  # BGR in [0, 1]
     cull_back_faces: bool = True
 
 
-def _projected_triangles(cam: PinholeCamera, vertices: np.ndarray, faces: np.ndarray,
-                         scale: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _projected_triangles(
+    cam: PinholeCamera, vertices: np.ndarray, faces: np.ndarray, scale: float = 1.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     uv, z = cam.project(vertices)
     tri_uv = uv[faces] * scale
     tri_z = z[faces]
@@ -36,8 +37,9 @@ def _projected_triangles(cam: PinholeCamera, vertices: np.ndarray, faces: np.nda
     return tri_uv, tri_z, keep
 
 
-def silhouette(cam: PinholeCamera, vertices: np.ndarray, faces: np.ndarray,
-               supersample: int = 4) -> np.ndarray:
+def silhouette(
+    cam: PinholeCamera, vertices: np.ndarray, faces: np.ndarray, supersample: int = 4
+) -> np.ndarray:
     """(H, W) bool mask of the pixels whose centre a closed mesh covers.
 
     OpenCV fills every pixel a polygon touches (about half a pixel too wide); filling at
@@ -45,7 +47,9 @@ def silhouette(cam: PinholeCamera, vertices: np.ndarray, faces: np.ndarray,
     """
     s = supersample
     mask = np.zeros((cam.height * s, cam.width * s), np.uint8)
-    tri_uv, _, keep = _projected_triangles(cam, np.asarray(vertices, np.float64), np.asarray(faces), s)
+    tri_uv, _, keep = _projected_triangles(
+        cam, np.asarray(vertices, np.float64), np.asarray(faces), s
+    )
     # the front faces of a closed mesh cover its silhouette; one fill per triangle, because a
     # single fillPoly over many contours applies the even-odd rule and overlaps would cancel
     e1, e2 = tri_uv[:, 1] - tri_uv[:, 0], tri_uv[:, 2] - tri_uv[:, 0]
@@ -58,9 +62,14 @@ def silhouette(cam: PinholeCamera, vertices: np.ndarray, faces: np.ndarray,
     return mask.astype(bool)
 
 
-def render(cam: PinholeCamera, meshes: list[ShadedMesh], light_dir: np.ndarray | None = None,
-           background: tuple[int, int, int] = (235, 230, 225), supersample: int = 2,
-           ambient: float = 0.35) -> np.ndarray:
+def render(
+    cam: PinholeCamera,
+    meshes: list[ShadedMesh],
+    light_dir: np.ndarray | None = None,
+    background: tuple[int, int, int] = (235, 230, 225),
+    supersample: int = 2,
+    ambient: float = 0.35,
+) -> np.ndarray:
     """(H, W, 3) BGR uint8 image of flat-shaded meshes.
 
     Lambert + ambient; `light_dir` is the direction the light travels, in the camera frame
