@@ -1,0 +1,280 @@
+"""`RobotHand`: a dexterous hand as a differentiable torch module.
+
+All outputs are in the hand's `base` frame (dex-retargeting convention: x out of the palm,
+z from the wrist to the fingers, y toward the thumb for a right hand, toward the little finger
+for a left hand). Joint vectors are actuated vectors (…, n) unless a name says `full`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+import torch
+
+from .collision import (
+    Capsule,
+    adjacent_link_pairs,
+    capsule_spheres,
+    description_capsules,
+    overlapping_link_pairs,
+    reachable_pairs,
+    sphere_pairs,
+)
+from .coupling import JointExpander, build_coupling
+from .handmap import HandSpec
+from .keypoints import FINGERS, KEYPOINT_NAMES, TIP_INDICES
+from .kinematics import KinematicTree, base_from_root, gather, matvec, to_homogeneous
+from .mjcf_write import MjcfContent, MjcfOptions, to_mjcf
+
+
+class Keypoints(NamedTuple):
+    positions: torch.Tensor  # (…, 21, 3); masked entries sit at the base origin
+    mask: torch.Tensor  # (21,) bool: True where the hand has that keypoint
+
+
+class Spheres(NamedTuple):
+    centres: torch.Tensor  # (…, S, 3)
+    radii: torch.Tensor  # (S,)
+
+
+class Capsules(NamedTuple):
+    p0: torch.Tensor  # (…, C, 3)
+    p1: torch.Tensor  # (…, C, 3)
+    radii: torch.Tensor  # (C,)
+
+
+class Pads(NamedTuple):
+    positions: torch.Tensor  # (…, P, 3)
+    normals: torch.Tensor  # (…, P, 3), unit, pointing out of the pad
+
+
+def _f64(a) -> torch.Tensor:
+    return torch.as_tensor(np.asarray(a, dtype=np.float64), dtype=torch.float64)
+
+
+class RobotHand(torch.nn.Module):
+    """Kinematics, keypoints, pads and collision proxies of one hand (see module docstring).
+
+    Constants are built in float64 and stored in `dtype`; outputs follow the dtype of `q`
+    (use `dtype=torch.float64` for full precision).
+    """
+
+    def __init__(self, spec: HandSpec, clamp_coupled: bool = True,
+                 dtype: torch.dtype = torch.float32) -> None:
+        super().__init__()
+        self.spec = spec
+        self.name, self.side = spec.name, spec.side
+        desc = spec.description
+        self.description = desc
+        cmap = build_coupling(desc, spec.actuated)
+        self.coupling = cmap
+        self.joint_names: list[str] = list(cmap.actuated_names)
+        self.full_joint_names: list[str] = list(cmap.full_names)
+        full = [desc.joint(n) for n in self.full_joint_names]
+        lo, hi = np.array([j.lower for j in full]), np.array([j.upper for j in full])
+        act = [self.full_joint_names.index(n) for n in self.joint_names]
+        self.register_buffer("full_limits", _f64(np.stack([lo, hi], -1)))
+        self.register_buffer("limits", _f64(np.stack([lo[act], hi[act]], -1)))
+        self.expander = JointExpander(cmap, lo, hi, clamp_coupled)
+        self.tree = KinematicTree(desc, self.full_joint_names,
+                                  base_from_root(desc, spec.base_link, spec.link_from_base))
+        self.link_names: list[str] = self.tree.link_names
+        self._link_index = {n: i for i, n in enumerate(self.link_names)}
+        self._init_points(spec)
+        self._init_collision(spec)
+        self.to(dtype)
+
+    # ------------------------------------------------------------------ set-up
+    def _init_points(self, spec: HandSpec) -> None:
+        kp = spec.keypoints
+        self.register_buffer("keypoint_mask", torch.tensor([p is not None for p in kp]))
+        self.register_buffer("_kp_link", torch.tensor(
+            [self._link_index[p.link] if p else 0 for p in kp], dtype=torch.long))
+        self.register_buffer("_kp_offset", _f64([p.offset if p else np.zeros(3) for p in kp]))
+        self.keypoint_names = KEYPOINT_NAMES
+        self.pad_names: list[str] = list(spec.pads)
+        pads = list(spec.pads.values())
+        self.register_buffer("_pad_link", torch.tensor(
+            [self._link_index[p.link] for p in pads], dtype=torch.long))
+        self.register_buffer("_pad_offset", _f64(np.reshape([p.offset for p in pads], (-1, 3))))
+        self.register_buffer("_pad_normal", _f64(np.reshape([p.normal for p in pads], (-1, 3))))
+
+    def _init_collision(self, spec: HandSpec) -> None:
+        desc = spec.description
+        caps: list[Capsule] = []
+        if spec.use_description_collision:
+            caps += description_capsules(desc, spec.collision_skip)
+        caps += spec.extra_capsules
+        self.capsules = caps
+        spheres = capsule_spheres(caps, self.link_names, spec.sphere_spacing)
+        self._sphere_set = spheres
+        self.register_buffer("_sph_link", torch.as_tensor(spheres.link_index))
+        self.register_buffer("_sph_centre", _f64(spheres.centres))
+        self.register_buffer("sphere_radii", _f64(spheres.radii))
+        self.register_buffer("_cap_link", torch.tensor(
+            [self._link_index[c.link] for c in caps], dtype=torch.long))
+        self.register_buffer("_cap_p0", _f64(np.reshape([c.p0 for c in caps], (-1, 3))))
+        self.register_buffer("_cap_p1", _f64(np.reshape([c.p1 for c in caps], (-1, 3))))
+        self.register_buffer("capsule_radii", _f64([c.radius for c in caps]))
+        with_geom = {c.link for c in caps}
+        names = sorted(with_geom)
+        candidates = {frozenset((a, b)) for i, a in enumerate(names) for b in names[i + 1:]}
+        ignored = adjacent_link_pairs(desc, with_geom) | spec.self_collision_ignore
+        if spec.ignore_touching_at_rest and len(spheres.radii):
+            with torch.no_grad():
+                rest = self.collision_spheres(self.rest_pose().double()).centres.numpy()
+            ignored |= overlapping_link_pairs(spheres, rest, self.link_names)
+        self.self_collision_link_pairs: list[tuple[str, str]] = sorted(
+            tuple(sorted(p)) for p in candidates - ignored)
+        self._pairs: torch.Tensor | None = None
+
+    @property
+    def self_collision_pairs(self) -> torch.Tensor:
+        """(P, 2) sphere index pairs checked for self-collision: spheres of the allowed link
+        pairs (`self_collision_link_pairs`) that come within the map's `reach_margin` of
+        touching somewhere in the joint range. Computed on first use."""
+        if self._pairs is None:
+            spec = self.spec
+            pairs = sphere_pairs(self._sphere_set, self.link_names,
+                                 {frozenset(p) for p in self.self_collision_link_pairs})
+            if spec.reach_margin is not None:
+                device = self.sphere_radii.device
+                pairs = reachable_pairs(pairs, self._sphere_set.radii,
+                                        lambda q: self.collision_spheres(q.to(device)).centres.cpu(),
+                                        self.limits.double().cpu().numpy(), spec.reach_margin,
+                                        spec.reach_samples)
+            self._pairs = torch.as_tensor(pairs, dtype=torch.long).reshape(-1, 2)
+        return self._pairs.to(self.sphere_radii.device)
+
+    # ------------------------------------------------------------------ joints
+    def rest_pose(self) -> torch.Tensor:
+        """Zero clamped into the joint limits, (n,)."""
+        lo, hi = self.limits[:, 0], self.limits[:, 1]
+        return torch.clamp(torch.zeros_like(lo), lo, hi)
+
+    def expand(self, q: torch.Tensor) -> torch.Tensor:
+        """Actuated (…, n) → full joint vector (…, J), mimic/coupled joints filled in."""
+        return self.expander(q)
+
+    def clamp(self, q: torch.Tensor) -> torch.Tensor:
+        """Clamp an actuated vector into the joint limits."""
+        lim = self.limits.to(q.dtype)
+        return torch.clamp(q, lim[:, 0], lim[:, 1])
+
+    # ------------------------------------------------------------------ kinematics
+    def link_frames(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Link rotations (…, L, 3, 3) and origins (…, L, 3) in the base frame."""
+        return self.tree(self.expand(q))
+
+    def fk(self, q: torch.Tensor) -> torch.Tensor:
+        """Link poses (…, L, 4, 4) in the base frame, in `link_names` order."""
+        return to_homogeneous(*self.link_frames(q))
+
+    def fk_dict(self, q: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Link name → pose (…, 4, 4)."""
+        poses = self.fk(q)
+        return {n: poses[..., i, :, :] for i, n in enumerate(self.link_names)}
+
+    def fk_full(self, q_full: torch.Tensor) -> torch.Tensor:
+        """Link poses from a full joint vector (…, J) (no coupling applied)."""
+        return to_homogeneous(*self.tree(q_full))
+
+    @staticmethod
+    def _points(rot, trans, link, offset) -> torch.Tensor:
+        return matvec(gather(rot, link, -3), offset.to(rot.dtype)) + gather(trans, link, -2)
+
+    def keypoints(self, q: torch.Tensor) -> Keypoints:
+        """The 21 human-corresponding keypoints (…, 21, 3) and their mask (21,)."""
+        rot, trans = self.link_frames(q)
+        pts = self._points(rot, trans, self._kp_link, self._kp_offset)
+        pts = pts * self.keypoint_mask[:, None].to(pts.dtype)
+        return Keypoints(pts, self.keypoint_mask)
+
+    def tip_positions(self, q: torch.Tensor) -> torch.Tensor:
+        """Finger tips (…, 5, 3): thumb, index, middle, ring, little."""
+        missing = [f for f, i in zip(FINGERS, TIP_INDICES, strict=True)
+                   if not bool(self.keypoint_mask[i])]
+        if missing:
+            raise ValueError(f"{self.name}: the keypoint map defines no tip for {missing}")
+        rot, trans = self.link_frames(q)
+        idx = torch.tensor(TIP_INDICES, device=self._kp_link.device)
+        return self._points(rot, trans, gather(self._kp_link, idx, 0),
+                            gather(self._kp_offset, idx, 0))
+
+    def pads(self, q: torch.Tensor) -> Pads:
+        """Finger-pad contact points and outward normals, in `pad_names` order."""
+        rot, trans = self.link_frames(q)
+        pos = self._points(rot, trans, self._pad_link, self._pad_offset)
+        nrm = matvec(gather(rot, self._pad_link, -3), self._pad_normal.to(rot.dtype))
+        return Pads(pos, nrm)
+
+    # ------------------------------------------------------------------ collision
+    def collision_spheres(self, q: torch.Tensor) -> Spheres:
+        """Sphere proxies (…, S, 3) with radii (S,)."""
+        rot, trans = self.link_frames(q)
+        return Spheres(self._points(rot, trans, self._sph_link, self._sph_centre),
+                       self.sphere_radii.to(rot.dtype))
+
+    def collision_capsules(self, q: torch.Tensor) -> Capsules:
+        """Capsule proxies: end points (…, C, 3) each, radii (C,)."""
+        rot, trans = self.link_frames(q)
+        return Capsules(self._points(rot, trans, self._cap_link, self._cap_p0),
+                        self._points(rot, trans, self._cap_link, self._cap_p1),
+                        self.capsule_radii.to(rot.dtype))
+
+    def self_penetration(self, q: torch.Tensor) -> torch.Tensor:
+        """Penetration depth (…, P) of each self-collision sphere pair (0 when apart)."""
+        centres, radii = self.collision_spheres(q)
+        pairs = self.self_collision_pairs
+        i, j = pairs[:, 0], pairs[:, 1]
+        diff = gather(centres, i, -2) - gather(centres, j, -2)
+        dist = torch.linalg.vector_norm(diff, dim=-1)
+        return torch.relu(gather(radii, i, 0) + gather(radii, j, 0) - dist)
+
+    # ------------------------------------------------------------------ simulation
+    def mjcf(self, root: str = "fixed", **options) -> str:
+        """MJCF text for MuJoCo. Generated from the description (keypoint sites `kp_*`, pad
+        sites `pad_*`, actuators `act_*`) unless the hand came from an MJCF, whose own model
+        (tendons, actuators) is returned; `root` is "fixed", "free" or "mocap"."""
+        if self.spec.mjcf_xml is not None:
+            return _source_mjcf(self.spec.mjcf_xml, self.description.root, root, options)
+        sites = {}
+        for name, p in zip(KEYPOINT_NAMES, self.spec.keypoints, strict=True):
+            if p is not None:
+                sites[f"kp_{name}"] = (p.link, _translation(p.offset))
+        for name, p in self.spec.pads.items():
+            sites[f"pad_{name}"] = (p.link, _translation(p.offset))
+        content = MjcfContent(self.joint_names, sites,
+                              {frozenset(p) for p in self.self_collision_link_pairs})
+        return to_mjcf(self.description, content, MjcfOptions(root=root, **options))
+
+    def extra_repr(self) -> str:
+        return (f"name={self.name!r}, side={self.side!r}, actuated={len(self.joint_names)}, "
+                f"joints={len(self.full_joint_names)}, links={len(self.link_names)}, "
+                f"spheres={len(self.sphere_radii)}")
+
+
+def _translation(p: np.ndarray) -> np.ndarray:
+    tf = np.eye(4)
+    tf[:3, 3] = p
+    return tf
+
+
+def _source_mjcf(xml: str, root: str, mode: str, options: dict) -> str:
+    """The source model's MJCF, with a free or mocap-welded root when asked."""
+    if options:
+        raise ValueError(f"options {sorted(options)} apply only to generated MJCF")
+    if mode == "fixed":
+        return xml
+    if mode not in ("free", "mocap"):
+        raise ValueError(f"root must be 'fixed', 'free' or 'mocap', got {mode!r}")
+    spec = mujoco.MjSpec.from_string(xml)
+    body = spec.body(root)
+    body.add_freejoint(name=f"{root}_free")
+    if mode == "mocap":
+        spec.worldbody.add_body(name=f"{root}_mocap", mocap=True, pos=body.pos, quat=body.quat)
+        spec.add_equality(type=mujoco.mjtEq.mjEQ_WELD, name1=f"{root}_mocap", name2=root,
+                          objtype=mujoco.mjtObj.mjOBJ_BODY)
+    return spec.to_xml()
