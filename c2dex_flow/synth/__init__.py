@@ -1,0 +1,1 @@
+"""SynthHOI: a synthetic hand–object benchmark written in the upstream tools' real formats."""

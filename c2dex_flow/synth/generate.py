@@ -1,0 +1,211 @@
+"""Generate SynthHOI sequences: grasp, motion, camera, video, ground truth, upstream outputs."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+from scipy.spatial.transform import Rotation
+
+from ..geometry import ObjectModel
+from ..geometry.camera import PinholeCamera, intrinsics_from_fov, look_at
+from ..geometry.raster import ShadedMesh, render
+from ..hand import load_human_hand
+from ..io.dynhamr import DynHamrResult, write_dynhamr_run
+from ..io.foundationpose import write_ob_in_cam
+from ..io.sam3d import write_sam3d
+from ..io.video import write_video
+from .config import SynthConfig
+from .grasp import synthesize_grasp
+from .layout import SequencePaths, write_gt
+from .motion import Motion, script_motion
+from .noise import observe_hand, observe_object_poses, occluded_fraction, reconstruct_mesh
+from .objects import CATALOG, object_mesh
+
+SKIN = (0.62, 0.72, 0.93)     # BGR
+TABLE = (0.50, 0.56, 0.62)
+CONTACT_DISTANCE = 0.003      # m: a hand vertex within this of the surface is in contact
+GRAVITY_WORLD = np.array([0.0, 0.0, -1.0])
+
+
+@dataclass
+class SequenceSummary:
+    name: str
+    object: str
+    n_frames: int
+    grasp_attempts: int
+    max_penetration_mm: float
+    contact_frames: int
+
+
+def _camera(cfg: SynthConfig, target: np.ndarray, approach: np.ndarray,
+            rng: np.random.Generator) -> PinholeCamera:
+    """A static camera facing the hand's side of the object, 0.55–0.75 m away, 25–45° up."""
+    base = np.arctan2(-approach[1], -approach[0])  # the side the hand comes from
+    az = base + rng.uniform(0.5, 1.2) * rng.choice([-1, 1])
+    el = np.radians(rng.uniform(25, 45))
+    dist = rng.uniform(0.55, 0.75)
+    eye = target + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    K = intrinsics_from_fov(cfg.width, cfg.height, cfg.fov_x_deg)
+    return PinholeCamera(K, look_at(eye, target), cfg.width, cfg.height)
+
+
+def _posed(mesh: trimesh.Trimesh, pose: np.ndarray) -> np.ndarray:
+    return mesh.vertices @ pose[:3, :3].T + pose[:3, 3]
+
+
+def _hand_vertices(hand, shape: torch.Tensor, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+    with torch.no_grad():
+        out = hand(torch.as_tensor(motion.hand_pose, dtype=torch.float32), shape,
+                   torch.as_tensor(motion.hand_rot, dtype=torch.float32),
+                   torch.as_tensor(motion.hand_transl, dtype=torch.float32))
+    return out.vertices.numpy().astype(np.float64), out.keypoints.numpy().astype(np.float64)
+
+
+def _contacts(model: ObjectModel, verts: np.ndarray, object_poses: np.ndarray) -> dict[str, np.ndarray]:
+    """Signed distances of every hand vertex to the object, the contact mask, canonical points."""
+    R, t = object_poses[:, :3, :3], object_poses[:, :3, 3]
+    local = np.einsum("tji,tvj->tvi", R, verts - t[:, None])  # world → object frame
+    with torch.no_grad():
+        dist = model.sdf(torch.as_tensor(local, dtype=torch.float32)).numpy()
+    contact = np.abs(dist) <= CONTACT_DISTANCE
+    frames, vertex = np.nonzero(contact)
+    points = np.zeros((len(frames), 3))
+    if len(frames):
+        points, _, _ = trimesh.proximity.closest_point(model.mesh, local[frames, vertex])
+    return {"contact": contact, "distance": dist.astype(np.float32), "contact_frame": frames,
+            "contact_vertex": vertex, "contact_point": points.astype(np.float32)}
+
+
+def _render_video(cam: PinholeCamera, hand_verts: np.ndarray, faces: np.ndarray, mesh: trimesh.Trimesh,
+                  object_poses: np.ndarray, color: tuple[float, float, float]) -> np.ndarray:
+    table = trimesh.creation.box((1.2, 1.2, 0.02))
+    table.apply_translation([0, 0, -0.01])
+    frames = []
+    for t in range(len(hand_verts)):
+        frames.append(render(cam, [ShadedMesh(table.vertices, table.faces, TABLE),
+                                   ShadedMesh(_posed(mesh, object_poses[t]), mesh.faces, color),
+                                   ShadedMesh(hand_verts[t], faces, SKIN)]))
+    return np.stack(frames)
+
+
+def generate_sequence(out_dir: Path, index: int, cfg: SynthConfig, hand=None) -> SequenceSummary:
+    """Write sequence `index` of the set to out_dir/seq_<index>, atomically."""
+    rng = np.random.default_rng([cfg.seed, index])
+    name = f"seq_{index:04d}"
+    objects = cfg.objects or tuple(CATALOG)
+    obj_name = objects[int(rng.integers(len(objects)))]
+    hand = hand or load_human_hand("anny", side=cfg.side)
+    shape = torch.as_tensor(rng.normal(scale=0.5, size=10), dtype=torch.float32) * torch.tensor(
+        [1, 1, 1, 1, 0, 0, 0, 0, 0, 0], dtype=torch.float32)  # hand size/finger length/thickness/spacing
+    mesh = object_mesh(obj_name)
+    model = ObjectModel.from_trimesh(mesh, name=obj_name)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # bit-for-bit determinism of the grasp optimisation
+    try:
+        grasp = synthesize_grasp(hand, shape, obj_name, model, rng)
+    finally:
+        torch.set_num_threads(threads)
+    with torch.no_grad():
+        wrist = hand(torch.zeros(1, 15, 3), shape).keypoints[0, 0].numpy().astype(np.float64)
+    n_frames = int(rng.integers(cfg.min_frames, cfg.max_frames + 1))
+    yaw = rng.uniform(-np.pi, np.pi)
+    rest = np.eye(4)
+    rest[:3, :3] = Rotation.from_rotvec([0, 0, yaw]).as_matrix()
+    rest[:2, 3] = rng.uniform(-0.05, 0.05, size=2)
+    motion = script_motion(grasp, wrist, rest, n_frames, cfg.fps, rng)
+    approach_world = rest[:3, :3] @ grasp.approach
+    cam = _camera(cfg, rest[:3, 3] + np.array([0, 0, 0.08]), approach_world, rng)
+    hand_verts, keypoints = _hand_vertices(hand, shape, motion)
+    faces = hand.faces.numpy() if torch.is_tensor(hand.faces) else np.asarray(hand.faces)
+    contacts = _contacts(model, hand_verts, motion.object_poses)
+
+    tmp = out_dir / f".{name}.tmp{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    paths = SequencePaths(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        color = CATALOG[obj_name].color
+        frames = _render_video(cam, hand_verts, faces, mesh, motion.object_poses, color)
+        write_video(paths.video, frames, cfg.fps)
+        upstream = _write_upstream(paths, name, cfg, rng, cam, hand, shape, motion, mesh, hand_verts)
+        E = cam.world_to_cam
+        meta = {
+            "seq": name, "object": obj_name, "fps": cfg.fps, "n_frames": n_frames,
+            "width": cam.width, "height": cam.height, "K": cam.K, "world_to_cam": E,
+            "gravity_world": GRAVITY_WORLD, "gravity_camera": E[:3, :3] @ GRAVITY_WORLD,
+            "phases": motion.phases, "held": motion.held, "difficulty": cfg.difficulty,
+            "seed": cfg.seed, "index": index, "hand_model": "anny", "side": cfg.side,
+            "grasp": {"attempts": grasp.attempts, "max_penetration_m": grasp.max_penetration,
+                      "pad_distance_m": grasp.pad_distance},
+            "noise": dataclasses.asdict(cfg.noise),
+        }
+        hand_gt = {"pose": motion.hand_pose, "rot": motion.hand_rot, "transl": motion.hand_transl,
+                   "betas": shape.numpy().astype(np.float64), "wrist_rest": wrist, "keypoints": keypoints,
+                   "faces": faces}
+        write_gt(paths, meta, hand_gt, motion.object_poses, mesh, contacts, upstream)
+        final = out_dir / name
+        if final.exists():
+            shutil.rmtree(final)
+        os.rename(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return SequenceSummary(name, obj_name, n_frames, grasp.attempts, 1000 * grasp.max_penetration,
+                           int(contacts["contact"].any(axis=1).sum()))
+
+
+def _write_upstream(paths: SequencePaths, name: str, cfg: SynthConfig, rng: np.random.Generator,
+                    cam: PinholeCamera, hand, shape: torch.Tensor, motion: Motion,
+                    mesh: trimesh.Trimesh, hand_verts: np.ndarray) -> dict[str, np.ndarray]:
+    noise = cfg.noise
+    E = cam.world_to_cam
+    T = motion.n_frames
+    with torch.no_grad():
+        wrist = hand(torch.zeros(1, 15, 3), shape).keypoints[0, 0].numpy().astype(np.float64)
+    # ground truth in the camera frame (a static-camera Dyn-HaMR run's world frame)
+    rot_cam = E[:3, :3] @ motion.hand_rot
+    wrist_cam = (wrist + motion.hand_transl) @ E[:3, :3].T + E[:3, 3]
+    posed = [trimesh.Trimesh(_posed(mesh, p), mesh.faces, process=False) for p in motion.object_poses]
+    occluded = occluded_fraction(cam, hand_verts, posed)
+    obs = observe_hand(rot_cam, wrist_cam, motion.hand_pose, shape.numpy().astype(np.float64), occluded,
+                       noise.hand, rng)
+    with torch.no_grad():
+        wrist_obs = hand(torch.zeros(1, 15, 3), torch.as_tensor(obs["betas"], dtype=torch.float32))
+    j0 = wrist_obs.keypoints[0, 0].numpy().astype(np.float64)
+    K = cam.K
+    result = DynHamrResult(
+        trans=(obs["wrist"] - j0)[None], root_orient=Rotation.from_matrix(obs["rot"]).as_rotvec()[None],
+        pose_body=obs["pose"][None], betas=obs["betas"][None], is_right=np.ones((1, T)),
+        cam_R=np.tile(np.eye(3), (1, T, 1, 1)), cam_t=np.zeros((1, T, 3)),
+        intrins=np.array([K[0, 0], K[1, 1], K[0, 2], K[1, 2]]), world_scale=1.0,
+        latent_pose=obs["pose"][None], init_body_pose=obs["pose"][None])
+    write_dynhamr_run(paths.dynhamr, name, result, vis_mask=(occluded < 0.9)[None])
+    obj_to_cam = E @ motion.object_poses
+    tracked = observe_object_poses(obj_to_cam, noise.object_pose, rng)
+    write_ob_in_cam(paths.ob_in_cam, tracked)
+    recon, _ = reconstruct_mesh(mesh, noise.mesh, rng)
+    metres_per_unit = float(rng.uniform(0.3, 3.0))  # SAM 3D's units are not metric
+    write_sam3d(paths.sam3d, recon, tracked[0][:3, :3], tracked[0][:3, 3], metres_per_unit, frame_idx=0,
+                store_metric_scale=False)
+    return {"occluded": occluded, "outliers": obs["outliers"], "metres_per_unit": metres_per_unit}
+
+
+def generate_dataset(out: Path | str, cfg: SynthConfig,
+                     progress: bool | None = None) -> list[SequenceSummary]:
+    """Generate cfg.n sequences into `out` (each written atomically)."""
+    from tqdm import tqdm
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    hand = load_human_hand("anny", side=cfg.side)
+    summaries = []
+    for i in tqdm(range(cfg.n), desc="synth", unit="seq", disable=progress is False):
+        summaries.append(generate_sequence(out, i, cfg, hand))
+    return summaries
