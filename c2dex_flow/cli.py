@@ -57,7 +57,30 @@ def build_parser() -> argparse.ArgumentParser:
     _common(gc, variants=False)
     gc.add_argument("--keep", type=int, default=50, help="also keep the N newest others")
     gc.add_argument("--dry-run", action="store_true")
+    synth = sub.add_parser("synth", help="generate a SynthHOI set in the upstream tools' formats")
+    synth.add_argument("--out", required=True, help="output folder (one sub-folder per sequence)")
+    synth.add_argument("--n", type=int, default=4, help="number of sequences")
+    synth.add_argument("--seed", type=int, default=0)
+    synth.add_argument("--difficulty", choices=["easy", "medium", "hard"], default="medium")
+    synth.add_argument("--objects", nargs="*", default=[], help="catalogue names (default: all)")
+    synth.add_argument("--min-frames", type=int, default=60)
+    synth.add_argument("--max-frames", type=int, default=150)
     return parser
+
+
+def cmd_synth(args) -> int:
+    from .synth.config import SynthConfig
+    from .synth.generate import generate_dataset
+
+    try:
+        cfg = SynthConfig(n=args.n, seed=args.seed, difficulty=args.difficulty, objects=tuple(args.objects),
+                          min_frames=args.min_frames, max_frames=args.max_frames)
+    except ValueError as exc:
+        raise PipelineError(f"c2dex synth: {exc}") from None
+    for s in generate_dataset(args.out, cfg):
+        print(f"{s.name}: {s.object}, {s.n_frames} frames, grasp after {s.grasp_attempts} attempt(s), "
+              f"max penetration {s.max_penetration_mm:.2f} mm, contact in {s.contact_frames} frames")
+    return 0
 
 
 def _session(args):
@@ -195,7 +218,7 @@ def cmd_gc(args) -> int:
 
 
 COMMANDS = {"run": cmd_run, "status": cmd_status, "explain": cmd_explain, "show": cmd_show,
-            "gc": cmd_gc}
+            "gc": cmd_gc, "synth": cmd_synth}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

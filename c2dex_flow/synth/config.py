@@ -14,9 +14,9 @@ from dataclasses import dataclass, field, replace
 class HandNoise:
     """Dyn-HaMR-like errors of the hand trajectory (applied in the camera frame)."""
 
-    joint_sigma: float = 0.10        # rad, per-joint axis-angle noise, temporally smoothed
+    joint_sigma: float = 0.11        # rad, per-joint axis-angle noise, temporally smoothed
     joint_bias: float = 0.06         # rad, per-sequence constant offset per joint
-    root_sigma: float = 0.025        # rad, global-orientation jitter per frame
+    root_sigma: float = 0.05         # rad, global-orientation jitter per frame
     trans_jitter: float = 0.003      # m, per-frame translation jitter
     drift: float = 0.012             # m, amplitude of slow translation drift over the sequence
     depth_scale_sigma: float = 0.04  # relative error of the distance along the camera ray
@@ -90,6 +90,13 @@ class SynthConfig:
     def __post_init__(self) -> None:
         if self.difficulty not in PRESETS:
             raise ValueError(f"difficulty must be one of {', '.join(PRESETS)}, got {self.difficulty!r}")
+        from .objects import CATALOG
+
+        unknown = [o for o in self.objects if o not in CATALOG]
+        if unknown:
+            raise ValueError(f"unknown object(s) {', '.join(unknown)} (known: {', '.join(CATALOG)})")
+        if self.n < 1:
+            raise ValueError(f"n must be at least 1, got {self.n}")
         if not 30 <= self.min_frames <= self.max_frames:
             raise ValueError(f"need 30 ≤ min_frames ≤ max_frames, got {self.min_frames}, {self.max_frames}")
 

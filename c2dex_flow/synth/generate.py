@@ -109,7 +109,16 @@ def generate_sequence(out_dir: Path, index: int, cfg: SynthConfig, hand=None) ->
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # bit-for-bit determinism of the grasp optimisation
     try:
-        grasp = synthesize_grasp(hand, shape, obj_name, model, rng)
+        for _ in range(len(objects)):
+            try:
+                grasp = synthesize_grasp(hand, shape, obj_name, model, rng)
+                break
+            except RuntimeError:  # no acceptable grasp: take the next object of the list
+                obj_name = objects[(objects.index(obj_name) + 1) % len(objects)]
+                mesh = object_mesh(obj_name)
+                model = ObjectModel.from_trimesh(mesh, name=obj_name)
+        else:
+            raise RuntimeError(f"{name}: no object of {', '.join(objects)} could be grasped")
     finally:
         torch.set_num_threads(threads)
     with torch.no_grad():

@@ -94,7 +94,7 @@ def _placement(name: str, mesh: trimesh.Trimesh, rng: np.random.Generator) -> _P
         fingers = np.zeros(3)
         fingers[thin] = rng.choice([-1.0, 1.0])
     else:  # cylinder, mug: from any side (the mug from the side away from its handle)
-        az = rng.uniform(0, 2 * np.pi) if spec.kind == "cylinder" else rng.uniform(0.6, 2.5)
+        az = rng.uniform(0, 2 * np.pi) if spec.kind == "cylinder" else rng.uniform(2.2, 4.1)
         approach = -np.array([np.cos(az), np.sin(az), 0.0])
         half = spec.size[0] / 2
         fingers = np.cross(up, approach)
@@ -144,23 +144,24 @@ def synthesize_grasp(hand, shape: torch.Tensor, name: str, model: ObjectModel,
     pads = {f: torch.as_tensor(hand.vertex_sets[f"{f}_pad"]) for f in FINGERS}
     palm = torch.as_tensor(hand.vertex_sets["palm"])
     power = CATALOG[name].kind not in ("bowl",)
-    failures = []
     for attempt in range(1, max_attempts + 1):
         place = _placement(name, mesh, rng)
         dst = np.stack([place.approach, place.fingers, np.cross(place.approach, place.fingers)], axis=1)
         rot0 = _rotation_from_frames(src, dst)
         transl0 = place.palm_center - wrist - rot0 @ (palm_c - wrist)
-        grasp = _optimise(hand, shape, model, rot0, transl0, pads, palm, power, iterations)
+        # alternate how hard penetration is pushed back: small boxes need the softer setting
+        w_pen = 3e4 if attempt % 2 else 1e5
+        grasp = _optimise(hand, shape, model, rot0, transl0, pads, palm, power, iterations, w_pen=w_pen)
         pose, rot, transl = grasp
         check = _check(hand, shape, mesh, pose, rot, transl, pads)
         if check is not None:
             pad_d, depth = check
             return Grasp(pose, rot, transl, place.approach, pad_d, depth, attempt)
-        failures.append(attempt)
     raise RuntimeError(f"no grasp of {name} passed the checks in {max_attempts} attempts")
 
 
-def _optimise(hand, shape, model, rot0, transl0, pads, palm, power, iterations, w_contact=1e4):
+def _optimise(hand, shape, model, rot0, transl0, pads, palm, power, iterations, w_contact=1e4,
+              w_pen=3e4):
     template = curl_template(0.6)
     pose = template.clone().requires_grad_(True)
     d_rot = torch.zeros(3, requires_grad=True)
@@ -181,10 +182,11 @@ def _optimise(hand, shape, model, rot0, transl0, pads, palm, power, iterations, 
         contact = sum(_closest(sdf[idx]) ** 2 for idx in pads.values())
         if power:
             contact = contact + 0.5 * _closest(sdf[palm]) ** 2
-        penetration = torch.relu(-sdf).pow(2).sum() + torch.relu(-v[:, 2]).pow(2).sum()
+        depth = torch.cat([torch.relu(-sdf), torch.relu(-v[:, 2])])
+        penetration = depth.pow(2).sum() + 1e-3 * depth.sum()  # the linear term still pushes at 0.1 mm
         prior = (pose - template).pow(2).sum()
         off_axis = pose[:12, :2].pow(2).sum()  # fingers bend mostly about their flexion axis
-        loss = (w_contact * contact + 3e4 * penetration + 0.02 * prior + 0.2 * off_axis
+        loss = (w_contact * contact + w_pen * penetration + 0.02 * prior + 0.2 * off_axis
                 + 0.5 * d_rot.pow(2).sum() + 10.0 * d_t.pow(2).sum())
         loss.backward()
         opt.step()

@@ -1,0 +1,59 @@
+"""SynthHOI adapter: sequences made by `c2dex synth` (layout: c2dex_flow/synth/layout.py).
+
+Perception comes through the same importer path as real data (Dyn-HaMR + SAM 3D + tracker
+poses); the world frame is the camera frame of the static-camera Dyn-HaMR run. Ground truth
+is brought into that frame.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def sequences(options):
+    from c2dex_flow.synth.layout import list_sequences
+
+    seqs = list_sequences(options["root"])
+    limit = options.get("limit")
+    return seqs[:limit] if limit else seqs
+
+
+def sources(seq, options):
+    root = Path(options["root"]) / seq
+    return {"video": root / "video.mp4", "dynhamr": root / "dynhamr", "sam3d": root / "sam3d",
+            "ob_in_cam": root / "ob_in_cam", "gt": root / "gt"}
+
+
+def _meta(source):
+    from c2dex_flow.synth.layout import SequencePaths, read_meta
+
+    return read_meta(SequencePaths(source.files["gt"].parent))
+
+
+def expected_frames(source):
+    """(frame count, what says so) that the video must match."""
+    from c2dex_flow.io.dynhamr import find_world_results, load_dynhamr
+
+    npz = find_world_results(source.files["dynhamr"])
+    return load_dynhamr(npz).num_frames, npz.name
+
+
+def load_perception(source):
+    import numpy as np
+
+    from c2dex_flow.io.upstream import UpstreamPaths, load_upstream
+
+    meta = _meta(source)
+    paths = UpstreamPaths(source.files["dynhamr"], source.files["sam3d"], source.files["ob_in_cam"])
+    return load_upstream(paths, fps=float(meta["fps"]), side=meta["side"], width=meta["width"],
+                         height=meta["height"], gravity=np.asarray(meta["gravity_camera"]),
+                         backend=meta["hand_model"], object_name=meta["object"])
+
+
+def load_ground_truth(source):
+    """(HOITrack in the camera frame, contacts {contact (T,V), distance (T,V)})."""
+    from c2dex_flow.synth.layout import SequencePaths, read_gt
+    from c2dex_flow.synth.truth import ground_truth_in_camera
+
+    gt = read_gt(SequencePaths(source.files["gt"].parent))
+    return ground_truth_in_camera(gt), gt["contacts"]
