@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 C2DEX  := $(BIN)/c2dex
 
-.PHONY: setup test test-all lint demo bench bench-engine clean
+.PHONY: setup test test-all lint demo bench bench-engine bench-models bench-synth clean
 
 setup: $(VENV)/.installed
 
@@ -33,10 +33,16 @@ demo: setup
 	cd examples/toy && ../../$(C2DEX) status
 	@echo "toy results: examples/toy/results/toy/base/summary.csv"
 
-bench: bench-engine
+bench: bench-engine bench-models bench-synth
 
 bench-engine: setup
 	$(BIN)/python benchmarks/bench_engine.py
 
 clean:
 	rm -rf cache results examples/toy/cache examples/toy/results examples/toy/data examples/toy/compute.log
+
+bench-models: setup
+	$(BIN)/python benchmarks/bench_models.py
+
+bench-synth: setup
+	$(BIN)/python benchmarks/bench_synth.py

@@ -17,6 +17,7 @@ from ..geometry import ObjectModel
 from ..geometry.camera import PinholeCamera, intrinsics_from_fov, look_at
 from ..geometry.raster import ShadedMesh, render
 from ..hand import load_human_hand
+from ..hand.trajectory import pose_hand
 from ..io.dynhamr import DynHamrResult, write_dynhamr_run
 from ..io.foundationpose import write_ob_in_cam
 from ..io.sam3d import write_sam3d
@@ -61,10 +62,7 @@ def _posed(mesh: trimesh.Trimesh, pose: np.ndarray) -> np.ndarray:
 
 
 def _hand_vertices(hand, shape: torch.Tensor, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
-    with torch.no_grad():
-        out = hand(torch.as_tensor(motion.hand_pose, dtype=torch.float32), shape,
-                   torch.as_tensor(motion.hand_rot, dtype=torch.float32),
-                   torch.as_tensor(motion.hand_transl, dtype=torch.float32))
+    out = pose_hand(hand, motion.hand_pose, shape.numpy(), motion.hand_rot, motion.hand_transl)
     return out.vertices.numpy().astype(np.float64), out.keypoints.numpy().astype(np.float64)
 
 

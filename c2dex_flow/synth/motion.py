@@ -98,7 +98,7 @@ def script_motion(grasp: Grasp, wrist: np.ndarray, rest: np.ndarray, n_frames: i
         obj[a:b] = _interp_pose(keys[k0], keys[k1], s)
     obj[phases["place"][1]:] = keys[3]
     held = np.zeros(T, bool)
-    held[phases["close"][1]:phases["release"][0]] = True
+    held[phases["close"][1] - 1:phases["release"][0]] = True  # from the frame the fingers close
 
     grasp_pose = grasp.pose
     open_pose = curl_template(0.12).numpy().astype(np.float64)

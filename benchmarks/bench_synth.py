@@ -1,0 +1,77 @@
+"""SynthHOI benchmark: acceptance timing, and the errors the noise presets actually inject.
+
+Writes results/bench/synth.json:
+  acceptance_s          wall time of `c2dex synth --out DIR --n 2 --seed 7 --difficulty medium`
+  per difficulty (over `--n` sequences): the imported perception against the ground truth —
+    hand MPJPE, root-relative MPJPE, PA-MPJPE (mm), object translation (mm) / rotation (deg)
+    error of the tracker poses, and the relative size error of the metric SAM 3D mesh.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from c2dex_flow.hand import load_human_hand
+from c2dex_flow.hand.trajectory import trajectory_keypoints
+from c2dex_flow.io.upstream import UpstreamPaths, load_upstream
+from c2dex_flow.metrics.pose import mpjpe, pa_mpjpe, root_relative_mpjpe, rotation_angle, translation_error
+from c2dex_flow.synth.config import SynthConfig
+from c2dex_flow.synth.generate import generate_sequence
+from c2dex_flow.synth.layout import SequencePaths, read_gt
+from c2dex_flow.synth.truth import ground_truth_in_camera
+
+
+def injected_errors(folder: Path, hand) -> dict[str, float]:
+    p = SequencePaths(folder)
+    gt = ground_truth_in_camera(read_gt(p))
+    obs = load_upstream(UpstreamPaths(p.dynhamr, p.sam3d, p.ob_in_cam), fps=gt.fps)
+    kp_o, kp_g = trajectory_keypoints(hand, obs.hand), trajectory_keypoints(hand, gt.hand)
+    t_err = translation_error(obs.object.poses[:, :3, 3], gt.object.poses[:, :3, 3])
+    return {
+        "mpjpe_mm": 1e3 * mpjpe(kp_o, kp_g), "rr_mpjpe_mm": 1e3 * root_relative_mpjpe(kp_o, kp_g),
+        "pa_mpjpe_mm": 1e3 * pa_mpjpe(kp_o, kp_g),
+        "object_t_mm": 1e3 * float(t_err.mean()),
+        "object_r_deg": float(np.degrees(rotation_angle(obs.object.poses[:, :3, :3],
+                                                        gt.object.poses[:, :3, :3]).mean())),
+        "mesh_size_error": float(np.abs(obs.object.mesh.extents / gt.object.mesh.extents - 1).mean()),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--n", type=int, default=4, help="sequences per difficulty for the noise table")
+    parser.add_argument("--out", default="results/bench/synth.json")
+    args = parser.parse_args()
+    result: dict = {"measured_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    with tempfile.TemporaryDirectory(prefix="c2dex-synth-") as tmp:
+        start = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "c2dex_flow.cli", "synth", "--out", f"{tmp}/acc", "--n", "2",
+                        "--seed", "7", "--difficulty", "medium"], check=True, capture_output=True)
+        result["acceptance_s"] = round(time.perf_counter() - start, 2)
+        result["acceptance_goal_s"] = 120
+        hand = load_human_hand("anny")
+        for difficulty in ("easy", "medium", "hard"):
+            cfg = SynthConfig(n=args.n, seed=11, difficulty=difficulty)
+            rows = []
+            for i in range(args.n):
+                generate_sequence(Path(tmp) / difficulty, i, cfg, hand)
+                rows.append(injected_errors(Path(tmp) / difficulty / f"seq_{i:04d}", hand))
+            result[difficulty] = {k: round(statistics.mean(r[k] for r in rows), 3) for k in rows[0]}
+            result[difficulty]["sequences"] = args.n
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()

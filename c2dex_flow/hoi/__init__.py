@@ -1,0 +1,1 @@
+"""Contact-consistent HOI reconstruction: the hand-trajectory solve (paper Sec. III-A)."""

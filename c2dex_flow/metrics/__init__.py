@@ -1,0 +1,1 @@
+"""Every metric of the evaluation, one definition each (see docs/metrics.md)."""

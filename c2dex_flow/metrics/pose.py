@@ -1,0 +1,49 @@
+"""Keypoint and rigid-pose errors (docs/metrics.md §Pose)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def mpjpe(pred: np.ndarray, gt: np.ndarray) -> float:
+    """Mean per-joint position error over frames and joints (same units as the input)."""
+    return float(np.linalg.norm(np.asarray(pred) - np.asarray(gt), axis=-1).mean())
+
+
+def root_relative_mpjpe(pred: np.ndarray, gt: np.ndarray, root: int = 0) -> float:
+    """MPJPE after subtracting each frame's root joint (the wrist) from both."""
+    pred, gt = np.asarray(pred), np.asarray(gt)
+    return mpjpe(pred - pred[..., root:root + 1, :], gt - gt[..., root:root + 1, :])
+
+
+def procrustes_align(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """`pred` (J, 3) after the similarity transform (scale, rotation, translation) best fitting `gt`."""
+    mu_p, mu_g = pred.mean(0), gt.mean(0)
+    a, b = pred - mu_p, gt - mu_g
+    u, s, vt = np.linalg.svd(a.T @ b)
+    d = np.sign(np.linalg.det(u @ vt))
+    D = np.diag([1.0, 1.0, d])
+    R = u @ D @ vt
+    scale = (s * np.diag(D)).sum() / max((a ** 2).sum(), 1e-12)
+    return scale * a @ R + mu_g
+
+
+def pa_mpjpe(pred: np.ndarray, gt: np.ndarray) -> float:
+    """Procrustes-aligned MPJPE: each frame aligned separately (similarity), then averaged."""
+    pred, gt = np.asarray(pred, np.float64), np.asarray(gt, np.float64)
+    if pred.ndim == 2:
+        pred, gt = pred[None], gt[None]
+    return float(np.mean([np.linalg.norm(procrustes_align(p, g) - g, axis=-1).mean()
+                          for p, g in zip(pred, gt, strict=True)]))
+
+
+def rotation_angle(R_pred: np.ndarray, R_gt: np.ndarray) -> np.ndarray:
+    """Geodesic angle (rad) between rotations, arccos((tr(R_predᵀ R_gt) − 1) / 2), per frame."""
+    rel = np.einsum("...ji,...jk->...ik", R_pred, R_gt)
+    cos = (np.trace(rel, axis1=-2, axis2=-1) - 1) / 2
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def translation_error(t_pred: np.ndarray, t_gt: np.ndarray) -> np.ndarray:
+    """‖t_pred − t_gt‖ per frame."""
+    return np.linalg.norm(np.asarray(t_pred) - np.asarray(t_gt), axis=-1)
