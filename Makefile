@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 C2DEX  := $(BIN)/c2dex
 
-.PHONY: setup test test-all lint demo bench bench-engine bench-models bench-synth clean
+.PHONY: setup test test-all lint demo demo-toy bench bench-engine bench-models bench-synth clean
 
 setup: $(VENV)/.installed
 
@@ -12,6 +12,7 @@ $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[ray,rl,dev]'
+	$(BIN)/python -c "from c2dex_flow.hand import load_human_hand; load_human_hand('anny')"
 	touch $@
 
 # the fast default set (slow tests are marked and deselected in pyproject.toml)
@@ -23,15 +24,18 @@ test-all: setup
 	MUJOCO_GL=egl $(BIN)/python -m pytest -q -m ""
 
 lint: setup
-	$(BIN)/ruff check c2dex_flow tests benchmarks examples
+	$(BIN)/ruff check c2dex_flow tasks datasets tests benchmarks examples
 
-# the engine on the toy pipeline (the C2Dex pipeline joins when its stages land)
+# a small SynthHOI set, then the C2Dex pipeline on it; results and pictures land in results/
 demo: setup
+	$(C2DEX) synth --out data/synth --n 4 --seed 0 --difficulty medium
+	$(C2DEX) run -j 2
+	$(C2DEX) status
+
+# the engine alone, on the 4-task toy pipeline
+demo-toy: setup
 	$(BIN)/python examples/toy/make_data.py examples/toy/data 20
-	$(C2DEX) --help >/dev/null
-	cd examples/toy && ../../$(C2DEX) run all -j 2
-	cd examples/toy && ../../$(C2DEX) status
-	@echo "toy results: examples/toy/results/toy/base/summary.csv"
+	cd examples/toy && ../../$(C2DEX) run all -j 2 && ../../$(C2DEX) status
 
 bench: bench-engine bench-models bench-synth
 
@@ -39,7 +43,7 @@ bench-engine: setup
 	$(BIN)/python benchmarks/bench_engine.py
 
 clean:
-	rm -rf cache results examples/toy/cache examples/toy/results examples/toy/data examples/toy/compute.log
+	rm -rf cache results data/synth examples/toy/cache examples/toy/results examples/toy/data examples/toy/compute.log
 
 bench-models: setup
 	$(BIN)/python benchmarks/bench_models.py
