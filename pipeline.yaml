@@ -11,10 +11,31 @@ params:
     jpeg_quality: 92
     resample: false        # a video/perception frame-count mismatch is an error unless true
 
+  contacts:
+    gamma_n: 0.5           # normal consistency w = −n_h·n_o/(|n_h||n_o|) must exceed this
+    max_distance: 0.01     # m: a ray hit farther than this from its hand vertex is no contact
+    stabilize: true        # false: frame-wise targets (the paper's "w/o CC" ablation)
+    dbscan_eps: 0.005      # m: DBSCAN neighbourhood in the canonical object frame
+    min_samples: 3         # DBSCAN core-point size
+  segments:
+    eps_theta: 0.25        # rad: ‖θ_{t+1} − θ_t‖ over the 45 finger angles
+    eps_trans: 0.01        # m: frame-to-frame change of the wrist position in the object frame
+    eps_rot: 0.1           # rad: frame-to-frame change of the hand orientation in the object frame
+  hoi:
+    iterations: 1000
+    lr: 0.005
+    w_contact: 8.0
+    w_sdf: 0.01
+    w_reg: 10.0
+    near_band: 0.02        # m: vertices farther from the object skip the SDF query
+    refresh_every: 50
+    log_every: 10
+
 variants:
   full: {}
+  wo_cc: {contacts.stabilize: false}
 
-defaults: {dataset: synth, variants: [full], targets: [perception]}
+defaults: {dataset: synth, variants: [full], targets: [perception, hoi-metrics]}
 
 tasks:
   frames:
@@ -28,5 +49,32 @@ tasks:
     fn: tasks/perception.py:import_ground_truth
     inputs: [source]
 
+  contact_obs:
+    fn: tasks/hoi.py:contact_obs
+    inputs: [perception]
+    params: [contacts.gamma_n, contacts.max_distance]
+  segments:
+    fn: tasks/hoi.py:segments
+    inputs: [perception]
+    params: [segments]
+  stable_contacts:
+    fn: tasks/hoi.py:stable
+    inputs: [perception, contact_obs, segments]
+    params: [contacts.stabilize, contacts.dbscan_eps, contacts.min_samples]
+  hoi_solve:
+    fn: tasks/hoi.py:hoi_solve
+    inputs: [perception, stable_contacts]
+    params: [hoi]
+  hoi_eval:
+    fn: tasks/hoi.py:hoi_eval
+    inputs: [perception, hoi_solve, ground_truth, segments]
+  hoi_metrics:
+    fn: tasks/hoi.py:hoi_metrics
+    scope: report
+    inputs: [hoi_eval]
+    export: {hoi_metrics.csv: "results/{dataset}/hoi_metrics.csv"}
+
 targets:
   perception: [frames, perception, ground_truth]
+  hoi: [hoi_solve]
+  hoi-metrics: [hoi_metrics]

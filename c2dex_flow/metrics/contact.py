@@ -46,3 +46,17 @@ def contact_jitter(local_vertices: np.ndarray, segments: Sequence[tuple[int, int
         pts = local_vertices[a:b][:, verts]                      # (n, k, 3)
         spreads.append(np.sqrt(((pts - pts.mean(0)) ** 2).sum(-1).mean(0)))
     return float(np.concatenate(spreads).mean()) if spreads else 0.0
+
+
+def held_vertices(sdf: np.ndarray, segments: Sequence[tuple[int, int]], min_share: float = 0.5,
+                  threshold: float = CONTACT_THRESHOLD, min_length: int = 3) -> list[np.ndarray]:
+    """Per segment, the vertices in contact (|φ| ≤ threshold) in at least `min_share` of its
+    frames (segments shorter than `min_length` get none): the contacts whose jitter counts."""
+    state = np.abs(np.asarray(sdf)) <= threshold
+    out = []
+    for a, b in segments:
+        if b - a < min_length:
+            out.append(np.zeros(0, np.int64))
+        else:
+            out.append(np.flatnonzero(state[a:b].mean(axis=0) >= min_share))
+    return out
