@@ -3,7 +3,24 @@
 paths: {tasks: tasks, datasets: datasets, cache: cache, results: results}
 
 datasets:
-  synth: {adapter: synthetic, root: data/synth}
+  synth: {adapter: synthetic, root: data/synth}          # make one: c2dex synth --out data/synth
+  dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
+    adapter: dexycb
+    root: data/dexycb
+    mano_dir: data/mano            # MANO_RIGHT.pkl + MANO_LEFT.pkl
+    # camera: "836212060125"       # default: the first serial of each meta.yml
+    # list: data/dexycb_subset.txt # "subject/seq" lines (the paper's 45-sequence list is not public)
+    # upstream_root: data/dexycb_upstream   # <subject__seq>/{dynhamr, sam3d, ob_in_cam | poses.json}
+    # fps: 25                      # uncertain (formats.md §4)
+  taco:                            # TACO; needs MANO and your upstream runs for perception
+    adapter: taco
+    root: data/taco
+    mano_dir: data/mano
+    # camera: "22070938"
+    # upstream_root: data/taco_upstream
+  video:                           # your own: <seq>/{video.mp4, dynhamr/, sam3d/, ob_in_cam/ | poses.json}
+    adapter: video
+    root: data/videos
 
 params:
   frames:

@@ -1,19 +1,38 @@
-"""Decode the sequence's video into frames + an index table, checked against the perception."""
+"""Decode the sequence's video (or image folder) into frames + an index table, checked
+against the perception's frame count."""
 
 import cv2
 import numpy as np
 
-from c2dex_flow.io.video import frame_digest, iter_frames, match_frame_count, probe_video
+from c2dex_flow.io.video import (
+    frame_digest,
+    image_sequence,
+    iter_frames,
+    iter_images,
+    match_frame_count,
+    probe_video,
+)
+
+
+def _decode(source):
+    """(frames [(index, timestamp, image)], what was read, width, height)."""
+    files = source.files
+    if "video" in files:
+        video = files["video"]
+        info = probe_video(video)
+        frames = list(iter_frames(video))
+        if info.n_frames and len(frames) < info.n_frames:
+            raise ValueError(f"{video}: truncated: header says {info.n_frames} frames, decoded {len(frames)}")
+        return frames, video
+    folder = files["frames"]  # an image folder (DexYCB colour frames)
+    frames = list(iter_images(image_sequence(folder, "color_"), float(source.options.get("fps", 30.0))))
+    return frames, folder
 
 
 def extract_frames(ctx):
-    video = ctx.source.files["video"]
-    info = probe_video(video)
+    frames, origin = _decode(ctx.source)
     expected, what = ctx.source.adapter.expected_frames(ctx.source)
-    frames = list(iter_frames(video))
-    if info.n_frames and len(frames) < info.n_frames:
-        raise ValueError(f"{video}: truncated: header says {info.n_frames} frames, decoded {len(frames)}")
-    keep = match_frame_count(video, len(frames), expected, what, ctx.params["frames.resample"])
+    keep = match_frame_count(origin, len(frames), expected, what, ctx.params["frames.resample"])
     ext = ctx.params["frames.image_format"]
     quality = [cv2.IMWRITE_JPEG_QUALITY, ctx.params["frames.jpeg_quality"]] if ext == "jpg" else []
     digests, stamps = [], []
@@ -23,7 +42,7 @@ def extract_frames(ctx):
         digests.append(frame_digest(image))
         stamps.append(stamp)
     n = len(keep)
+    h, w = frames[0][2].shape[:2]
     return {"table": {"frame": np.arange(n), "source_frame": np.asarray(keep),
-                      "timestamp": np.asarray(stamps),
-                      "width": np.full(n, info.width), "height": np.full(n, info.height),
+                      "timestamp": np.asarray(stamps), "width": np.full(n, w), "height": np.full(n, h),
                       "digest": digests}}

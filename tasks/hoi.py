@@ -11,8 +11,13 @@ from c2dex_flow.hand import load_human_hand
 from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
 from c2dex_flow.hoi.solve import HOISolveConfig, solve_hoi
 from c2dex_flow.io.hoi import read_hoi, write_hoi
-from c2dex_flow.metrics.contact import contact_jitter, contact_switches, held_vertices, penetration
-from c2dex_flow.metrics.contact import to_object_frame
+from c2dex_flow.metrics.contact import (
+    contact_jitter,
+    contact_switches,
+    held_vertices,
+    penetration,
+    to_object_frame,
+)
 from c2dex_flow.metrics.pose import mpjpe, pa_mpjpe
 
 
@@ -74,7 +79,8 @@ def stable(ctx):
     else:  # the "w/o CC" ablation: every frame-wise observation is a target
         frame, vertex, target = framewise_targets(obs, track.object.poses)
     ctx.out.info["targets"] = int(len(frame))
-    ctx.out.write_table("targets", {"frame": np.asarray(frame, np.int64), "vertex": np.asarray(vertex, np.int64),
+    ctx.out.write_table("targets", {"frame": np.asarray(frame, np.int64),
+                                    "vertex": np.asarray(vertex, np.int64),
                                     "target": np.asarray(target, np.float64).reshape(-1, 3)})
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,13 @@ from .store import Store
 from .worker import Job
 
 ENGINE_KEY_VERSION = 1  # bump when the key recipe itself changes
+PATH_OPTION_SUFFIXES = ("_dir", "_root", "_file", "_path")
+
+
+def is_path_option(key: str) -> bool:
+    """Dataset options that name files: `root`, `list`, and `*_dir|_root|_file|_path`; they are
+    resolved against the pipeline.yaml folder (and `~`, `$VARS` expanded)."""
+    return key in ("root", "list") or key.endswith(PATH_OPTION_SUFFIXES)
 AGGREGATE_LABEL = "*"
 
 
@@ -76,8 +84,10 @@ class Session:
     def dataset_options(self, dataset: str) -> dict[str, Any]:
         if dataset not in self._options:
             options = dict(self.pipeline.dataset(dataset).options)
-            if "root" in options:
-                options["root"] = str((self.pipeline.root / str(options["root"])).resolve())
+            for key, value in options.items():
+                if isinstance(value, str) and is_path_option(key):
+                    options[key] = str((self.pipeline.root / os.path.expandvars(value)).expanduser()
+                                       .resolve())
             self._options[dataset] = options
         return self._options[dataset]
 

@@ -107,6 +107,12 @@ class DexYCBSequence:
         return self.ycb_ids[int(self.meta["ycb_grasp_ind"])]
 
     @property
+    def mano_calib(self) -> str:
+        """The MANO calibration id (a one-item list in the real meta.yml files)."""
+        calib = self.meta["mano_calib"]
+        return str(calib[0] if isinstance(calib, list) else calib)
+
+    @property
     def side(self) -> str:
         return str(self.meta["mano_sides"][0])
 
@@ -151,7 +157,7 @@ class DexYCBSequence:
         return pose_m[:, :3], pose_m[:, 3:48], pose_m[:, 48:51], valid
 
     def betas(self) -> np.ndarray:
-        path = self.root / "calibration" / f"mano_{self.meta['mano_calib']}" / "mano.yml"
+        path = self.root / "calibration" / f"mano_{self.mano_calib}" / "mano.yml"
         data = _yaml(path)
         _require(path, data, ("betas",))
         betas = np.asarray(data["betas"], np.float64)

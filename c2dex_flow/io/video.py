@@ -126,3 +126,29 @@ def match_frame_count(video: Path | str, n_video: int, n_expected: int, source: 
         raise FormatError(video, f"{n_video} frames but {source} has {n_expected} "
                                  "(set frames.resample: true to resample)")
     return np.rint(np.linspace(0, n_video - 1, n_expected)).astype(np.int64)
+
+
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png")
+
+
+def image_sequence(folder: Path | str, prefix: str = "") -> list[Path]:
+    """The images of a frame folder (e.g. DexYCB's color_%06d.jpg), in name order."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FormatError(folder, "frame folder not found")
+    files = sorted(p for p in folder.iterdir()
+                   if p.suffix.lower() in IMAGE_SUFFIXES and p.name.startswith(prefix))
+    if not files:
+        raise FormatError(folder, f"no {prefix}*.jpg/png images")
+    return files
+
+
+def iter_images(files: list[Path], fps: float) -> Iterator[tuple[int, float, np.ndarray]]:
+    """(index, timestamp = index / fps, BGR image) for image files; unreadable ones are errors."""
+    import cv2
+
+    for i, path in enumerate(files):
+        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if image is None:
+            raise FormatError(path, "cannot decode the image")
+        yield i, i / fps, image
