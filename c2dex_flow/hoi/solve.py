@@ -1,9 +1,9 @@
 """The HOI solve: refine θ_t (articulation, global rotation) and τ_t (translation) of the hand,
 with the object trajectory fixed, for λ_c·L_contact + λ_sdf·L_sdf + λ_reg·L_reg.
 
-Terms (lengths in millimetres, so the default weights 8.0 / 0.01 / 10.0 balance):
+Terms (units chosen so that the default weights 8.0 / 0.01 / 10.0 balance):
 - L_contact: mean over frames of the mean over that frame's stable-contact targets of
-  ‖v_{t,i} − x^stab_{t,i}‖² (mm²); frames without targets do not count.
+  ‖v_{t,i} − x^stab_{t,i}‖² (cm²); frames without targets do not count.
 - L_sdf: mean over frames of Σ_v max(0, −φ(v))² (mm²), φ the object's signed distance
   (positive outside) at every hand vertex v in the object frame.
 - L_reg: anchors to the initial estimate and suppresses temporal variation —
@@ -23,8 +23,10 @@ import torch
 from ..geometry import ObjectModel
 from ..hand.rotation import axis_angle_to_matrix
 from ..io.hoi import HandTrajectory
+from ..runtime import torch_threads
 
 MM = 1000.0
+CM = 100.0
 
 
 @dataclass(frozen=True)
@@ -37,6 +39,7 @@ class HOISolveConfig:
     near_band: float = 0.02      # m: vertices farther than this from the object skip the SDF query
     refresh_every: int = 50      # iterations between updates of the near-vertex set
     log_every: int = 10
+    threads: int = 1             # torch threads (see c2dex_flow.runtime.torch_threads)
 
 
 @dataclass
@@ -54,6 +57,12 @@ def _second_difference(x: torch.Tensor) -> torch.Tensor:
 def solve_hoi(hand_model, init: HandTrajectory, model: ObjectModel, object_poses: np.ndarray,
               targets: tuple[np.ndarray, np.ndarray, np.ndarray], cfg: HOISolveConfig) -> SolveResult:
     """Refine `init` towards the contact targets (frame (K,), vertex (K,), world point (K,3))."""
+    with torch_threads(cfg.threads):
+        return _solve(hand_model, init, model, object_poses, targets, cfg)
+
+
+def _solve(hand_model, init: HandTrajectory, model: ObjectModel, object_poses: np.ndarray,
+           targets: tuple[np.ndarray, np.ndarray, np.ndarray], cfg: HOISolveConfig) -> SolveResult:
     T = len(init.pose)
     for name, arr in (("pose", init.pose), ("rot", init.rot), ("transl", init.transl)):
         if not np.isfinite(arr).all():
@@ -91,7 +100,7 @@ def solve_hoi(hand_model, init: HandTrajectory, model: ObjectModel, object_poses
         phi = model.sdf(local[near])
         l_sdf = torch.relu(-phi * MM).pow(2).sum() / T
         if len(tgt_f):
-            d2 = ((v[tgt_f, tgt_v] - tgt_x) * MM).pow(2).sum(-1)
+            d2 = ((v[tgt_f, tgt_v] - tgt_x) * CM).pow(2).sum(-1)
             l_contact = (torch.zeros(T).index_add(0, tgt_f, d2) / counts).sum() / n_contact_frames
         else:
             l_contact = torch.zeros(())
@@ -106,7 +115,7 @@ def solve_hoi(hand_model, init: HandTrajectory, model: ObjectModel, object_poses
         if it % cfg.log_every == 0 or it == cfg.iterations - 1:
             for k, val in (("iteration", it), ("total", loss), ("contact", l_contact), ("sdf", l_sdf),
                            ("reg", l_reg)):
-                curve[k].append(float(val))
+                curve[k].append(float(val.detach()) if torch.is_tensor(val) else float(val))
     wall = time.perf_counter() - start
     with torch.no_grad():
         rot = (axis_angle_to_matrix(d_rot) @ rot0).numpy().astype(np.float64)

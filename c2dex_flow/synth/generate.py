@@ -22,6 +22,7 @@ from ..io.dynhamr import DynHamrResult, write_dynhamr_run
 from ..io.foundationpose import write_ob_in_cam
 from ..io.sam3d import write_sam3d
 from ..io.video import write_video
+from ..runtime import torch_threads
 from .config import SynthConfig
 from .grasp import synthesize_grasp
 from .layout import SequencePaths, write_gt
@@ -104,9 +105,7 @@ def generate_sequence(out_dir: Path, index: int, cfg: SynthConfig, hand=None) ->
         [1, 1, 1, 1, 0, 0, 0, 0, 0, 0], dtype=torch.float32)  # hand size/finger length/thickness/spacing
     mesh = object_mesh(obj_name)
     model = ObjectModel.from_trimesh(mesh, name=obj_name)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # bit-for-bit determinism of the grasp optimisation
-    try:
+    with torch_threads(1):  # bit-for-bit determinism of the grasp optimisation
         for _ in range(len(objects)):
             try:
                 grasp = synthesize_grasp(hand, shape, obj_name, model, rng)
@@ -117,8 +116,6 @@ def generate_sequence(out_dir: Path, index: int, cfg: SynthConfig, hand=None) ->
                 model = ObjectModel.from_trimesh(mesh, name=obj_name)
         else:
             raise RuntimeError(f"{name}: no object of {', '.join(objects)} could be grasped")
-    finally:
-        torch.set_num_threads(threads)
     with torch.no_grad():
         wrist = hand(torch.zeros(1, 15, 3), shape).keypoints[0, 0].numpy().astype(np.float64)
     n_frames = int(rng.integers(cfg.min_frames, cfg.max_frames + 1))

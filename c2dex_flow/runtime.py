@@ -1,0 +1,26 @@
+"""Process-level runtime settings shared by the numeric code."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+
+
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Run a block with `n` torch intra-op threads, then restore the previous count.
+
+    Our optimisations work on small tensors (a hand is ~1600 vertices per frame): extra
+    threads barely help, and when another process holds the other core each parallel region
+    can stall for ~10 ms (measured: anny hand forward+backward, T = 85, 7.5 ms with 1 thread,
+    236 ms with 2 threads on a loaded 2-core machine). One thread is also bit-for-bit
+    deterministic.
+    """
+    import torch
+
+    previous = torch.get_num_threads()
+    torch.set_num_threads(max(1, n))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
