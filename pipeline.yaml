@@ -30,23 +30,30 @@ params:
 
   contacts:
     gamma_n: 0.5           # normal consistency w = −n_h·n_o/(|n_h||n_o|) must exceed this
-    max_distance: 0.01     # m: a ray hit farther than this from its hand vertex is no contact
+    max_distance: 0.02     # m: a ray hit farther than this from its hand vertex is no contact
     stabilize: true        # false: frame-wise targets (the paper's "w/o CC" ablation)
-    dbscan_eps: 0.005      # m: DBSCAN neighbourhood in the canonical object frame
-    min_samples: 3         # DBSCAN core-point size
+    dbscan_eps: 0.01       # m: DBSCAN neighbourhood in the canonical object frame
+    min_samples: 5         # DBSCAN core-point size
   segments:
-    eps_theta: 0.25        # rad: ‖θ_{t+1} − θ_t‖ over the 45 finger angles
-    eps_trans: 0.01        # m: frame-to-frame change of the wrist position in the object frame
-    eps_rot: 0.1           # rad: frame-to-frame change of the hand orientation in the object frame
+    eps_theta: 0.2         # rad: ‖θ_{t+1} − θ_t‖ over the 45 finger angles
+    eps_trans: 0.004       # m: frame-to-frame change of the wrist position in the object frame
+    eps_rot: 0.06          # rad: frame-to-frame change of the hand orientation in the object frame
+    smooth: 2.0            # frames: Gaussian σ before the test (0 = the paper's literal test)
   hoi:
     iterations: 1000
     lr: 0.005
     w_contact: 8.0
     w_sdf: 0.01
     w_reg: 10.0
-    near_band: 0.02        # m: vertices farther from the object skip the SDF query
+    near_band: 0.01        # m: vertices farther from the object skip the SDF query
     refresh_every: 50
     log_every: 10
+    reg_pose: 5.0          # L_reg sub-weights: anchors to the initial estimate …
+    reg_rot: 1.0
+    reg_transl: 1.0
+    reg_transl_accel: 10.0 # … and temporal smoothness of global motion and articulation
+    reg_rot_accel: 10.0
+    reg_pose_velocity: 50.0
 
 variants:
   full: {}
@@ -84,7 +91,7 @@ tasks:
     params: [hoi]
   hoi_eval:
     fn: tasks/hoi.py:hoi_eval
-    inputs: [perception, hoi_solve, ground_truth, segments]
+    inputs: [perception, hoi_solve, ground_truth, segments, contact_obs]
   hoi_metrics:
     fn: tasks/hoi.py:hoi_metrics
     scope: report

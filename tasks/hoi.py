@@ -3,9 +3,9 @@ library computes; these functions read artifacts, call it, and write tables."""
 
 import numpy as np
 
-from c2dex_flow.contacts.observe import observe_contacts
-from c2dex_flow.contacts.segments import stable_segments
-from c2dex_flow.contacts.stable import ContactObservations, frame_targets, framewise_targets, stable_contacts
+from c2dex_flow.contacts.observe import ContactObservations, observe_contacts
+from c2dex_flow.contacts.segments import stable_segments, wrist_in_object
+from c2dex_flow.contacts.stable import frame_targets, framewise_targets, stable_contacts
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.hand import load_human_hand
 from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
@@ -14,7 +14,7 @@ from c2dex_flow.io.hoi import read_hoi, write_hoi
 from c2dex_flow.metrics.contact import (
     contact_jitter,
     contact_switches,
-    held_vertices,
+    observed_vertices,
     penetration,
     to_object_frame,
 )
@@ -26,12 +26,9 @@ def _hand_model(track):
 
 
 def _hand_to_object(track) -> np.ndarray:
-    """(T, 4, 4) the hand's global pose (rotation about the wrist, wrist position) in the object frame."""
-    h = track.hand
-    wrist = trajectory_keypoints(_hand_model(track), h)[:, 0]
-    hand = np.tile(np.eye(4), (len(h.rot), 1, 1))
-    hand[:, :3, :3], hand[:, :3, 3] = h.rot, wrist
-    return np.linalg.inv(track.object.poses) @ hand
+    """(T, 4, 4) the hand's wrist pose in the object frame."""
+    wrist = trajectory_keypoints(_hand_model(track), track.hand)[:, 0]
+    return wrist_in_object(track.hand.rot, wrist, track.object.poses)
 
 
 def contact_obs(ctx):
@@ -39,7 +36,8 @@ def contact_obs(ctx):
     out = pose_hand(_hand_model(track), track.hand.pose, track.hand.betas, track.hand.rot, track.hand.transl)
     obs = observe_contacts(out.vertices.numpy().astype(np.float64), out.normals.numpy().astype(np.float64),
                            out.faces.numpy(), track.object.mesh, track.object.poses, track.camera,
-                           ctx.params["contacts.gamma_n"], ctx.params["contacts.max_distance"])
+                           ctx.params["contacts.gamma_n"], ctx.params["contacts.max_distance"],
+                           valid=track.hand.valid & track.object.valid)
     ctx.out.info["observations"] = int(len(obs.frame))
     return {"table": {"frame": obs.frame, "vertex": obs.vertex, "point_cam": obs.point_cam.reshape(-1, 3),
                       "point_canonical": obs.point_canonical.reshape(-1, 3), "score": obs.score}}
@@ -48,7 +46,8 @@ def contact_obs(ctx):
 def segments(ctx):
     track = read_hoi(ctx.input("perception"))
     segs = stable_segments(track.hand.pose, _hand_to_object(track), ctx.params["segments.eps_theta"],
-                           ctx.params["segments.eps_trans"], ctx.params["segments.eps_rot"])
+                           ctx.params["segments.eps_trans"], ctx.params["segments.eps_rot"],
+                           smooth=ctx.params["segments.smooth"], valid=track.hand.valid)
     starts = np.array([a for a, _ in segs], np.int64)
     ends = np.array([b for _, b in segs], np.int64)
     ctx.out.info["segments"] = len(segs)
@@ -97,7 +96,7 @@ def hoi_solve(ctx):
                          "per_iteration_s": result.per_iteration_s})
 
 
-def _stage_metrics(hand_model, model, track, gt, segs) -> dict:
+def _stage_metrics(hand_model, model, track, gt, segs, held) -> dict:
     verts = pose_hand(hand_model, track.hand.pose, track.hand.betas, track.hand.rot,
                       track.hand.transl).vertices.numpy().astype(np.float64)
     local = to_object_frame(verts, track.object.poses)
@@ -107,7 +106,7 @@ def _stage_metrics(hand_model, model, track, gt, segs) -> dict:
         sdf = model.sdf(torch.as_tensor(local, dtype=torch.float32)).numpy().astype(np.float64)
     pen_max, pen_frac = penetration(sdf)
     row = {"pen_max_mm": 1e3 * pen_max, "pen_frac_5mm": pen_frac,
-           "jitter_mm": 1e3 * contact_jitter(local, segs, held_vertices(sdf, segs)),
+           "jitter_mm": 1e3 * contact_jitter(local, segs, held),
            "switches": contact_switches(sdf), "mpjpe_mm": float("nan"), "pmpjpe_mm": float("nan")}
     if gt is not None:
         kp, kp_gt = trajectory_keypoints(hand_model, track.hand), trajectory_keypoints(hand_model, gt.hand)
@@ -121,10 +120,12 @@ def hoi_eval(ctx):
     gt_art = ctx.inputs.get("ground_truth")
     gt = read_hoi(gt_art) if gt_art is not None else None
     segs = _segments(ctx.input("segments"))
+    obs = ctx.input("contact_obs").table(columns=["frame", "vertex"])
+    held = observed_vertices(obs["frame"], obs["vertex"], segs)
     hand_model = _hand_model(init)
     model = ObjectModel.from_trimesh(init.object.mesh, name=init.object.name)
-    rows = {"init": _stage_metrics(hand_model, model, init, gt, segs),
-            "solved": _stage_metrics(hand_model, model, solved, gt, segs)}
+    rows = {"init": _stage_metrics(hand_model, model, init, gt, segs, held),
+            "solved": _stage_metrics(hand_model, model, solved, gt, segs, held)}
     columns = {"stage": list(rows)}
     for key in rows["init"]:
         columns[key] = np.array([rows[s][key] for s in rows], np.float64)

@@ -6,20 +6,28 @@ object frame barely changes: translation step < ε_trans and rotation angle of
 R_t^T R_{t+1} < ε_rot. Segments are the maximal runs of linked frames, as [start, end)
 pairs covering the valid frames in order; a frame linked to neither neighbour is a
 segment of length 1.
+
+**Our addition**: with `smooth` > 0 the articulation and the relative pose are first smoothed
+over time (Gaussian, σ = `smooth` frames; rotations are smoothed entry-wise and projected
+back onto SO(3)), and the test runs on the smoothed signals. Per-frame perception jitter
+(Dyn-HaMR-like articulation noise, a tracker's white pose noise) is as large as the motion
+of a closing hand from one frame to the next; smoothing separates the two. `smooth=0`
+is the paper's literal adjacent-frame test.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from c2dex_flow.contacts.observe import check_finite
 
-# Defaults (see docs in the report): the frame-to-frame noise of a Dyn-HaMR/FoundationPose-like
-# estimate at 30 fps sits below these, the articulation of a closing or opening hand and the
-# approach/retreat of the wrist relative to the object above.
-EPS_THETA = 0.5  # rad, norm over the 45 finger axis-angle values
-EPS_TRANS = 0.01  # m per frame, wrist translation in the object frame
-EPS_ROT = 0.1  # rad per frame, wrist rotation in the object frame
+# Defaults, calibrated on SynthHOI `medium` perception (10 sequences, 30 fps): with σ = 2 frames
+# of smoothing, held phases form long segments while approach, closing and release break.
+SMOOTH = 2.0  # frames, Gaussian σ applied before the test (0: the paper's literal test)
+EPS_THETA = 0.2  # rad, norm over the 45 finger axis-angle values
+EPS_TRANS = 0.004  # m per frame, wrist translation in the object frame
+EPS_ROT = 0.06  # rad per frame, wrist rotation in the object frame
 
 
 def wrist_in_object(hand_rot: np.ndarray, wrist_world: np.ndarray, object_poses: np.ndarray) -> np.ndarray:
@@ -44,6 +52,25 @@ def frame_steps(pose: np.ndarray, hand_to_object: np.ndarray) -> dict[str, np.nd
             "rot": np.arccos(cos)}
 
 
+def smooth_signals(theta: np.ndarray, H: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Gaussian-smoothed (T, 45) articulation and (T, 4, 4) poses (rotations re-projected onto SO(3))."""
+    if sigma <= 0 or len(theta) < 2:
+        return theta, H
+    theta = gaussian_filter1d(theta, sigma, axis=0, mode="nearest")
+    out = H.copy()
+    out[:, :3, 3] = gaussian_filter1d(H[:, :3, 3], sigma, axis=0, mode="nearest")
+    U, _, Vt = np.linalg.svd(gaussian_filter1d(H[:, :3, :3], sigma, axis=0, mode="nearest"))
+    U[:, :, 2] *= np.sign(np.linalg.det(U @ Vt))[:, None]  # a proper rotation
+    out[:, :3, :3] = U @ Vt
+    return theta, out
+
+
+def _runs(ok: np.ndarray) -> list[tuple[int, int]]:
+    """[start, end) runs of True."""
+    edges = np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))
+    return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist(), strict=True))
+
+
 def stable_segments(
     pose: np.ndarray,
     hand_to_object: np.ndarray,
@@ -51,18 +78,20 @@ def stable_segments(
     eps_trans: float = EPS_TRANS,
     eps_rot: float = EPS_ROT,
     *,
+    smooth: float = SMOOTH,
     valid: np.ndarray | None = None,
 ) -> list[tuple[int, int]]:
     """Maximal [start, end) runs of frames whose neighbours differ by less than the thresholds.
 
     pose: (T, 15, 3) or (T, 45) finger axis-angles; hand_to_object: (T, 4, 4) wrist pose in the
-    object frame (`wrist_in_object`). valid: (T,) frames to use; an invalid frame belongs to
-    no segment and splits the run it falls in (it may hold NaN). Segments are in frame order.
+    object frame (`wrist_in_object`). smooth: Gaussian σ in frames (module docstring).
+    valid: (T,) frames to use; an invalid frame belongs to no segment and splits the run it
+    falls in (it may hold NaN; each valid run is smoothed on its own). Segments are in frame order.
     """
     theta = np.asarray(pose, np.float64)
     H = np.asarray(hand_to_object, np.float64)
     T = len(theta)
-    if theta.reshape(T, -1).shape[1] != 45:
+    if theta.ndim not in (2, 3) or int(np.prod(theta.shape[1:])) != 45:
         raise ValueError(f"pose needs shape (T, 15, 3) or (T, 45), got {theta.shape}")
     if H.shape != (T, 4, 4):
         raise ValueError(f"hand_to_object needs shape ({T}, 4, 4), got {H.shape}")
@@ -73,17 +102,14 @@ def stable_segments(
     check_finite("hand_to_object", H, ok)
     if T == 0:
         return []
-    theta, H = np.where(ok[:, None, None] if theta.ndim == 3 else ok[:, None], theta, 0.0), \
-        np.where(ok[:, None, None], H, np.eye(4))
+    theta = np.where(ok[:, None], theta.reshape(T, 45), 0.0)  # invalid frames: placeholders, never linked
+    H = np.where(ok[:, None, None], H, np.eye(4))
+    for a, b in _runs(ok):
+        theta[a:b], H[a:b] = smooth_signals(theta[a:b], H[a:b], smooth)
     steps = frame_steps(theta, H)
     linked = ((steps["theta"] < eps_theta) & (steps["trans"] < eps_trans) & (steps["rot"] < eps_rot)
               & ok[:-1] & ok[1:])
-    # a segment starts at every valid frame not linked to its predecessor
-    starts = np.flatnonzero(ok & ~np.concatenate([[False], linked]))
-    segments = []
-    for s in starts:
-        e = s + 1
-        while e < T and linked[e - 1]:
-            e += 1
-        segments.append((int(s), int(e)))
-    return segments
+    starts = np.flatnonzero(ok & ~np.concatenate([[False], linked]))  # valid frames not linked backwards
+    breaks = np.append(np.flatnonzero(~linked) + 1, T)  # t where frames t−1 and t are not linked
+    ends = breaks[np.searchsorted(breaks, starts, side="right")]
+    return [(int(s), int(e)) for s, e in zip(starts, ends, strict=True)]

@@ -7,8 +7,8 @@ Terms (units chosen so that the default weights 8.0 / 0.01 / 10.0 balance):
 - L_sdf: mean over frames of Σ_v max(0, −φ(v))² (mm²), φ the object's signed distance
   (positive outside) at every hand vertex v in the object frame.
 - L_reg: anchors to the initial estimate and suppresses temporal variation —
-  ‖θ − θ⁰‖² (rad², mean per joint) + ‖ω − ω⁰‖² (rad²) + ‖τ − τ⁰‖²/100 (mm², i.e. cm²)
-  + ‖Δ²τ‖²/10 (mm²) + ‖Δ²ω‖² · 10 + ‖Δθ‖² · 10 (rad², means over frames).
+  a·‖θ − θ⁰‖² + b·‖ω − ω⁰‖² + c·‖τ − τ⁰‖² + d·‖Δ²τ‖² + e·‖Δ²ω‖² + f·‖Δθ‖² (rad², cm²; each a
+  mean over frames and joints), with the sub-weights a–f in `HOISolveConfig` (`reg_*`).
 Adam, lr 0.005 on all variables (translation in centimetres, rotations in radians).
 """
 
@@ -36,9 +36,16 @@ class HOISolveConfig:
     w_contact: float = 8.0
     w_sdf: float = 0.01
     w_reg: float = 10.0
-    near_band: float = 0.02      # m: vertices farther than this from the object skip the SDF query
+    near_band: float = 0.01      # m: vertices farther than this from the object skip the SDF query
     refresh_every: int = 50      # iterations between updates of the near-vertex set
     log_every: int = 10
+    # sub-weights of L_reg (anchors to the initial estimate; temporal terms)
+    reg_pose: float = 5.0        # ‖θ − θ⁰‖²
+    reg_rot: float = 1.0         # ‖ω − ω⁰‖²
+    reg_transl: float = 1.0      # ‖τ − τ⁰‖² (cm²)
+    reg_transl_accel: float = 10.0  # ‖Δ²τ‖² (cm²)
+    reg_rot_accel: float = 10.0     # ‖Δ²ω‖²
+    reg_pose_velocity: float = 50.0  # ‖Δθ‖²
     threads: int = 1             # torch threads (see c2dex_flow.runtime.torch_threads)
 
 
@@ -87,28 +94,31 @@ def _solve(hand_model, init: HandTrajectory, model: ObjectModel, object_poses: n
     t_cm = t0_cm.clone().requires_grad_(True)
     opt = torch.optim.Adam([pose, d_rot, t_cm], lr=cfg.lr)
     curve: dict[str, list[float]] = {"iteration": [], "total": [], "contact": [], "sdf": [], "reg": []}
-    near = None
+    near_f = None
     start = time.perf_counter()
     for it in range(cfg.iterations):
         opt.zero_grad()
         rot = axis_angle_to_matrix(d_rot) @ rot0
         v = hand_model(pose, betas, rot, t_cm / 100).vertices            # (T, V, 3) world, metres
-        local = torch.einsum("tji,tvj->tvi", obj_R, v - obj_t[:, None])  # object frame
-        if near is None or it % cfg.refresh_every == 0:
-            with torch.no_grad():
-                near = model.sdf(local) < cfg.near_band
-        phi = model.sdf(local[near])
+        if near_f is None or it % cfg.refresh_every == 0:
+            with torch.no_grad():  # (frame, vertex) pairs close enough to the object to matter
+                local_all = torch.einsum("tji,tvj->tvi", obj_R, v - obj_t[:, None])
+                near_f, near_v = torch.nonzero(model.sdf(local_all) < cfg.near_band, as_tuple=True)
+        sel = v[near_f, near_v]                                           # (K, 3)
+        local = torch.einsum("kji,kj->ki", obj_R[near_f], sel - obj_t[near_f])  # object frame
+        phi = model.sdf(local)
         l_sdf = torch.relu(-phi * MM).pow(2).sum() / T
         if len(tgt_f):
             d2 = ((v[tgt_f, tgt_v] - tgt_x) * CM).pow(2).sum(-1)
             l_contact = (torch.zeros(T).index_add(0, tgt_f, d2) / counts).sum() / n_contact_frames
         else:
             l_contact = torch.zeros(())
-        l_reg = ((pose - pose0).pow(2).sum(-1).mean() + d_rot.pow(2).sum(-1).mean()
-                 + (t_cm - t0_cm).pow(2).sum(-1).mean()
-                 + 10.0 * _second_difference(t_cm).pow(2).sum(-1).mean().nan_to_num(0.0)
-                 + 10.0 * _second_difference(d_rot).pow(2).sum(-1).mean().nan_to_num(0.0)
-                 + 10.0 * (pose[1:] - pose[:-1]).pow(2).sum(-1).mean().nan_to_num(0.0))
+        l_reg = (cfg.reg_pose * (pose - pose0).pow(2).sum(-1).mean()
+                 + cfg.reg_rot * d_rot.pow(2).sum(-1).mean()
+                 + cfg.reg_transl * (t_cm - t0_cm).pow(2).sum(-1).mean()
+                 + cfg.reg_transl_accel * _second_difference(t_cm).pow(2).sum(-1).mean().nan_to_num(0.0)
+                 + cfg.reg_rot_accel * _second_difference(d_rot).pow(2).sum(-1).mean().nan_to_num(0.0)
+                 + cfg.reg_pose_velocity * (pose[1:] - pose[:-1]).pow(2).sum(-1).mean().nan_to_num(0.0))
         loss = cfg.w_contact * l_contact + cfg.w_sdf * l_sdf + cfg.w_reg * l_reg
         loss.backward()
         opt.step()

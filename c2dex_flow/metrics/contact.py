@@ -48,15 +48,17 @@ def contact_jitter(local_vertices: np.ndarray, segments: Sequence[tuple[int, int
     return float(np.concatenate(spreads).mean()) if spreads else 0.0
 
 
-def held_vertices(sdf: np.ndarray, segments: Sequence[tuple[int, int]], min_share: float = 0.5,
-                  threshold: float = CONTACT_THRESHOLD, min_length: int = 3) -> list[np.ndarray]:
-    """Per segment, the vertices in contact (|φ| ≤ threshold) in at least `min_share` of its
-    frames (segments shorter than `min_length` get none): the contacts whose jitter counts."""
-    state = np.abs(np.asarray(sdf)) <= threshold
+def observed_vertices(frame: np.ndarray, vertex: np.ndarray, segments: Sequence[tuple[int, int]],
+                      min_count: int = 3, min_length: int = 3) -> list[np.ndarray]:
+    """Per segment, the hand vertices with at least `min_count` contact observations in it
+    (segments shorter than `min_length` get none): the contacts whose jitter counts. The set
+    depends only on the observations, so every stage and variant is scored on the same vertices."""
     out = []
     for a, b in segments:
-        if b - a < min_length:
+        inside = (frame >= a) & (frame < b)
+        if b - a < min_length or not inside.any():
             out.append(np.zeros(0, np.int64))
-        else:
-            out.append(np.flatnonzero(state[a:b].mean(axis=0) >= min_share))
+            continue
+        ids, counts = np.unique(vertex[inside], return_counts=True)
+        out.append(ids[counts >= min_count])
     return out
