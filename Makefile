@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 C2DEX  := $(BIN)/c2dex
 
-.PHONY: setup test test-all lint demo demo-toy bench bench-engine bench-models bench-synth clean
+.PHONY: setup test test-all lint demo demo-toy hoi-metrics bench bench-engine bench-models bench-synth bench-hoi clean
 
 setup: $(VENV)/.installed
 
@@ -37,7 +37,7 @@ demo-toy: setup
 	$(BIN)/python examples/toy/make_data.py examples/toy/data 20
 	cd examples/toy && ../../$(C2DEX) run all -j 2 && ../../$(C2DEX) status
 
-bench: bench-engine bench-models bench-synth
+bench: bench-engine bench-models bench-synth bench-hoi
 
 bench-engine: setup
 	$(BIN)/python benchmarks/bench_engine.py
@@ -50,3 +50,12 @@ bench-models: setup
 
 bench-synth: setup
 	$(BIN)/python benchmarks/bench_synth.py
+
+bench-hoi: setup
+	$(BIN)/python benchmarks/bench_hoi.py
+
+# issue-5 acceptance: a SynthHOI medium set of 10 sequences, the full method and w/o CC
+hoi-metrics: setup
+	$(C2DEX) synth --out data/synth --n 10 --seed 7 --difficulty medium
+	$(C2DEX) run hoi-metrics --variant full --variant wo_cc -j 2
+	@echo "results/synth/hoi_metrics.csv"

@@ -1,6 +1,8 @@
 """Own-video adapter: one folder per sequence with a video and the upstream tools' outputs.
 
-  <root>/<seq>/video.mp4            (or the folder's one file ending in .mp4 .mov .avi .mkv .webm .m4v)
+  <root>/<seq>/video.mp4            (or the folder's one file ending in .mp4 .mov .avi .mkv .webm .m4v,
+                                    or a ROS bag: <seq>/*.bag or a ROS 2 bag folder <seq>/bag/;
+                                    option bag_topic names the image topic when there are several)
   <root>/<seq>/dynhamr/             a Dyn-HaMR run directory (<stage>/<seq>_<iter>_world_results.npz)
   <root>/<seq>/sam3d/               SAM 3D Objects output (mesh + pose.json)
   <root>/<seq>/ob_in_cam/ or poses.json   FoundationPose/BundleSDF poses, or ProxyPose's JSON
@@ -51,7 +53,9 @@ def sources(seq, options):
     from c2dex_flow.io.adapter_support import upstream_sources
 
     folder = Path(options["root"]) / seq
-    files = {"video": _video_file(folder), **upstream_sources(folder)}
+    bags = sorted(folder.glob("*.bag")) + ([folder / "bag"] if (folder / "bag").is_dir() else [])
+    frames = {"bag": bags[0]} if bags else {"video": _video_file(folder)}
+    files = {**frames, **upstream_sources(folder)}
     if (folder / "meta.json").is_file():
         files["meta"] = folder / "meta.json"
     return files
@@ -89,14 +93,23 @@ def load_perception(source):
     from c2dex_flow.io.video import probe_video
 
     meta = _meta(source)
-    video = probe_video(source.files["video"])
-    fps = float(meta.get("fps") or video.fps)
+    if "bag" in source.files:  # a ROS bag: size from its first image, rate from meta.json
+        from c2dex_flow.io.rosbag import iter_bag_images
+
+        _, image = next(iter_bag_images(source.files["bag"], source.options.get("bag_topic")))
+        width, height = image.shape[1], image.shape[0]
+        fps = float(meta.get("fps") or 0)
+        where = source.files["bag"]
+    else:
+        video = probe_video(source.files["video"])
+        width, height, where = video.width, video.height, video.path
+        fps = float(meta.get("fps") or video.fps)
     if not fps > 0:
-        raise FormatError(video.path, "the container gives no frame rate; set fps in meta.json")
+        raise FormatError(where, "no frame rate from the container; set fps in meta.json")
     gravity = unit_vector(meta.get("gravity"), str(source.files.get("meta")))
     options = source.options
     return load_upstream_track(
-        source.files, fps=fps, side=meta.get("side", options.get("side", "right")), width=video.width,
-        height=video.height, gravity_camera=gravity,
+        source.files, fps=fps, side=meta.get("side", options.get("side", "right")), width=width,
+        height=height, gravity_camera=gravity,
         backend=meta.get("hand_model", options.get("hand_model", "mano")),
         object_name=str(meta.get("object", "object")))

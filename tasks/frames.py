@@ -1,9 +1,10 @@
-"""Decode the sequence's video (or image folder) into frames + an index table, checked
-against the perception's frame count."""
+"""Decode the sequence's video (or ROS bag, or image folder) into frames + an index table,
+checked against the perception's frame count."""
 
 import cv2
 import numpy as np
 
+from c2dex_flow.io.rosbag import iter_bag_images
 from c2dex_flow.io.video import (
     frame_digest,
     image_sequence,
@@ -15,8 +16,12 @@ from c2dex_flow.io.video import (
 
 
 def _decode(source):
-    """(frames [(index, timestamp, image)], what was read, width, height)."""
+    """(frames [(index, timestamp, image)], what was read): a video, a ROS bag or an image folder."""
     files = source.files
+    if "bag" in files:  # sensor_msgs/Image or CompressedImage on `bag_topic` (or the only image topic)
+        bag = files["bag"]
+        images = iter_bag_images(bag, source.options.get("bag_topic"))
+        return [(i, stamp, image) for i, (stamp, image) in enumerate(images)], bag
     if "video" in files:
         video = files["video"]
         info = probe_video(video)

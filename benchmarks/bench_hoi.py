@@ -1,0 +1,91 @@
+"""HOI-solve benchmark: wall time per sequence and per iteration, and the ratio of one
+iteration to one bare forward+backward of the hand model on the same frames (goal ≤ 2).
+
+Runs on a SynthHOI sequence (generated into a temporary folder), with the pipeline's
+contact targets (observations → segments → DBSCAN stable contacts), and writes
+results/bench/hoi.json. Medians over `--repeats` runs of `--iterations` each.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from c2dex_flow.contacts.observe import observe_contacts
+from c2dex_flow.contacts.segments import stable_segments, wrist_in_object
+from c2dex_flow.contacts.stable import frame_targets, stable_contacts
+from c2dex_flow.geometry import ObjectModel
+from c2dex_flow.hand import load_human_hand
+from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
+from c2dex_flow.hoi.solve import HOISolveConfig, solve_hoi
+from c2dex_flow.io.upstream import UpstreamPaths, load_upstream
+from c2dex_flow.runtime import torch_threads
+from c2dex_flow.synth.config import SynthConfig
+from c2dex_flow.synth.generate import generate_sequence
+from c2dex_flow.synth.layout import SequencePaths
+
+
+def bare_hand_ms(hand, track, repeats: int) -> float:
+    f32 = torch.float32
+    pose = torch.as_tensor(track.hand.pose, dtype=f32).requires_grad_(True)
+    rot = torch.as_tensor(track.hand.rot, dtype=f32).requires_grad_(True)
+    transl = torch.as_tensor(track.hand.transl, dtype=f32).requires_grad_(True)
+    betas = torch.as_tensor(track.hand.betas, dtype=f32)
+    times = []
+    with torch_threads(1):
+        for i in range(repeats + 3):
+            start = time.perf_counter()
+            hand(pose, betas, rot, transl).vertices.sum().backward()
+            if i >= 3:
+                times.append(time.perf_counter() - start)
+    return 1e3 * statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--iterations", type=int, default=1000)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--out", default="results/bench/hoi.json")
+    args = parser.parse_args()
+    hand = load_human_hand("anny")
+    with tempfile.TemporaryDirectory(prefix="c2dex-hoi-") as tmp:
+        cfg = SynthConfig(n=1, seed=7, objects=("005_tomato_soup_can",))
+        generate_sequence(Path(tmp), 0, cfg, hand)
+        p = SequencePaths(Path(tmp) / "seq_0000")
+        track = load_upstream(UpstreamPaths(p.dynhamr, p.sam3d, p.ob_in_cam), fps=cfg.fps)
+    h = track.hand
+    out = pose_hand(hand, h.pose, h.betas, h.rot, h.transl)
+    obs = observe_contacts(out.vertices.numpy().astype(np.float64), out.normals.numpy().astype(np.float64),
+                           out.faces.numpy(), track.object.mesh, track.object.poses, track.camera, 0.5, 0.02)
+    wrist = trajectory_keypoints(hand, h)[:, 0]
+    segs = stable_segments(h.pose, wrist_in_object(h.rot, wrist, track.object.poses))
+    targets = frame_targets(stable_contacts(obs, segs, 0.01, 5), segs, track.object.poses)
+    model = ObjectModel.from_trimesh(track.object.mesh)
+    model.sdf(torch.zeros(1, 3))  # build the grid outside the timing
+    runs = [solve_hoi(hand, h, model, track.object.poses, targets, HOISolveConfig(iterations=args.iterations))
+            for _ in range(args.repeats)]
+    per_it = 1e3 * statistics.median(r.per_iteration_s for r in runs)
+    bare = bare_hand_ms(hand, track, 30)
+    result = {
+        "frames": track.n_frames, "vertices": int(out.vertices.shape[1]), "targets": int(len(targets[0])),
+        "iterations": args.iterations, "repeats": args.repeats,
+        "hoi_solve_s_per_sequence": round(statistics.median(r.wall_s for r in runs), 3),
+        "per_iteration_ms": round(per_it, 3), "bare_hand_fwd_bwd_ms": round(bare, 3),
+        "ratio_iteration_to_bare_hand": round(per_it / bare, 3), "goal_ratio": 2.0,
+        "torch_threads": 1, "measured_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
+    path = Path(args.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()
