@@ -32,6 +32,7 @@ params:
     gamma_n: 0.5           # normal consistency w = −n_h·n_o/(|n_h||n_o|) must exceed this
     max_distance: 0.02     # m: a ray hit farther than this from its hand vertex is no contact
     stabilize: true        # false: frame-wise targets (the paper's "w/o CC" ablation)
+    fill_unstable: false   # true: frames no stable contact covers keep their observed targets (our option)
     dbscan_eps: 0.01       # m: DBSCAN neighbourhood in the canonical object frame
     min_samples: 5         # DBSCAN core-point size
   segments:
@@ -84,7 +85,7 @@ tasks:
   stable_contacts:
     fn: tasks/hoi.py:stable
     inputs: [perception, contact_obs, segments]
-    params: [contacts.stabilize, contacts.dbscan_eps, contacts.min_samples]
+    params: [contacts.stabilize, contacts.fill_unstable, contacts.dbscan_eps, contacts.min_samples]
   hoi_solve:
     fn: tasks/hoi.py:hoi_solve
     inputs: [perception, stable_contacts]

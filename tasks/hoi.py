@@ -72,6 +72,11 @@ def stable(ctx):
     if ctx.params["contacts.stabilize"]:
         st = stable_contacts(obs, segs, ctx.params["contacts.dbscan_eps"], ctx.params["contacts.min_samples"])
         frame, vertex, target = frame_targets(st, segs, track.object.poses)
+        if ctx.params["contacts.fill_unstable"]:  # frames no stable segment covers: observed targets
+            f2, v2, x2 = framewise_targets(obs, track.object.poses)
+            free = ~np.isin(f2, frame)
+            frame, vertex = np.concatenate([frame, f2[free]]), np.concatenate([vertex, v2[free]])
+            target = np.concatenate([np.asarray(target).reshape(-1, 3), np.asarray(x2).reshape(-1, 3)[free]])
         ctx.out.write_table("stable", {"segment": st.segment, "vertex": st.vertex,
                                        "point_canonical": st.point_canonical.reshape(-1, 3),
                                        "support": st.support, "spread": st.spread})

@@ -24,15 +24,19 @@ def penetration(sdf: np.ndarray, threshold: float = 0.005) -> tuple[float, float
     return float(depth.max()), float((depth > threshold).mean())
 
 
+def in_contact(sdf: np.ndarray, threshold: float = CONTACT_THRESHOLD) -> np.ndarray:
+    """Contact state: the vertex touches (φ ≤ threshold) or is inside the object (φ < 0)."""
+    return np.asarray(sdf) <= threshold
+
+
 def contact_switches(sdf: np.ndarray, threshold: float = CONTACT_THRESHOLD) -> float:
-    """Mean, over vertices ever in contact, of the number of on/off changes of their contact
-    state (|φ| ≤ threshold) between consecutive frames."""
-    state = np.abs(np.asarray(sdf)) <= threshold
-    ever = state.any(axis=0)
-    if not ever.any() or len(state) < 2:
+    """Mean over all hand vertices of the number of on/off changes of their contact state
+    (`in_contact`) between consecutive frames. The denominator is fixed (every vertex), so a
+    trajectory is not rewarded for spreading contact over more vertices."""
+    state = in_contact(sdf, threshold)
+    if state.size == 0 or len(state) < 2:
         return 0.0
-    changes = (state[1:] != state[:-1]).sum(axis=0)
-    return float(changes[ever].mean())
+    return float((state[1:] != state[:-1]).sum(axis=0).mean())
 
 
 def contact_jitter(local_vertices: np.ndarray, segments: Sequence[tuple[int, int]],

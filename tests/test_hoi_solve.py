@@ -1,0 +1,113 @@
+"""The HOI solve: each loss term's gradient against finite differences, edge cases, and that
+it does what it is for (penetration down, contact targets reached)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from c2dex_flow.geometry import ObjectModel
+from c2dex_flow.hand import load_human_hand
+from c2dex_flow.hand.trajectory import trajectory_vertices
+from c2dex_flow.hoi.solve import HOIObjective, HOISolveConfig, solve_hoi
+from c2dex_flow.io.hoi import HandTrajectory
+from c2dex_flow.metrics.contact import penetration, to_object_frame
+
+
+@pytest.fixture(scope="module")
+def hand():
+    return load_human_hand("anny")
+
+
+@pytest.fixture(scope="module")
+def box():
+    return ObjectModel.from_trimesh(trimesh.creation.box((0.08, 0.08, 0.08)), name="box")
+
+
+def _pressed_hand(T: int, depth: float = 0.008, seed: int = 0) -> HandTrajectory:
+    """A flat hand whose palm is pushed `depth` into the top face of the box (z = 0.04)."""
+    rng = np.random.default_rng(seed)
+    pose = rng.normal(scale=0.05, size=(T, 15, 3))
+    rot = np.tile(np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]), (T, 1, 1))  # palm (−y) → −z
+    transl = np.tile([-0.03, 0.0, 0.04 - depth], (T, 1)) + rng.normal(scale=0.002, size=(T, 3))
+    return HandTrajectory("right", pose, rot, transl, np.zeros(10), np.ones(T, bool), "anny")
+
+
+def _directional_check(fn, params, eps=1e-5):
+    """Compare ∇f·d with a central difference along a random direction d, for each parameter."""
+    for i, p in enumerate(params):
+        for k in range(2):
+            d = torch.randn_like(p, generator=torch.Generator().manual_seed(10 * i + k))
+            p.grad = None
+            value = fn()
+            value.backward()
+            analytic = float((p.grad * d).sum())
+            with torch.no_grad():
+                p.add_(eps * d)
+                plus = float(fn())
+                p.sub_(2 * eps * d)
+                minus = float(fn())
+                p.add_(eps * d)
+            numeric = (plus - minus) / (2 * eps)
+            assert abs(analytic - numeric) <= 1e-3 * max(1.0, abs(numeric)), (i, analytic, numeric)
+
+
+@pytest.mark.parametrize("term", ["contact", "sdf", "reg"])
+def test_each_loss_term_matches_finite_differences(term, box):
+    hand64 = load_human_hand("anny", dtype=torch.float64)
+    T = 3
+    init = _pressed_hand(T)
+    poses = np.tile(np.eye(4), (T, 1, 1))
+    targets = (np.array([0, 1, 2, 2]), np.array([100, 200, 300, 400]), np.full((4, 3), 0.02))
+    objective = HOIObjective(hand64, init, box, poses, targets, HOISolveConfig(), dtype=torch.float64)
+    pose, d_rot, t_cm = objective.initial_variables()
+    with torch.no_grad():  # move off the initial point so anchors and smoothness are not at 0
+        pose.add_(0.05)
+        d_rot.add_(0.02)
+        t_cm.add_(0.1)
+    objective.refresh(pose, d_rot, t_cm)
+    _directional_check(lambda: objective(pose, d_rot, t_cm)[term], [pose, d_rot, t_cm])
+
+
+def test_solve_pushes_the_hand_out_and_reaches_targets(hand, box):
+    T = 8
+    init = _pressed_hand(T)
+    poses = np.tile(np.eye(4), (T, 1, 1))
+    verts0 = trajectory_vertices(hand, init)
+    with torch.no_grad():
+        sdf0 = box.sdf(torch.as_tensor(to_object_frame(verts0, poses), dtype=torch.float32)).numpy()
+    # targets: a few palm vertices should lie on the top face
+    idx = np.argsort(verts0[0, :, 2])[:5]
+    frames = np.repeat(np.arange(T), len(idx))
+    vertex = np.tile(idx, T)
+    target = verts0[frames, vertex].copy()
+    target[:, 2] = 0.04
+    result = solve_hoi(hand, init, box, poses, (frames, vertex, target), HOISolveConfig(iterations=150))
+    verts = trajectory_vertices(hand, result.hand)
+    with torch.no_grad():
+        sdf = box.sdf(torch.as_tensor(to_object_frame(verts, poses), dtype=torch.float32)).numpy()
+    assert penetration(sdf)[0] < 0.5 * penetration(sdf0)[0]
+    err0 = np.linalg.norm(verts0[frames, vertex] - target, axis=1).mean()
+    err = np.linalg.norm(verts[frames, vertex] - target, axis=1).mean()
+    assert err < 0.5 * err0
+    curve = result.loss_curve
+    assert curve["total"][-1] < curve["total"][0] and len(curve["iteration"]) == len(curve["total"])
+
+
+def test_one_frame_and_no_contacts_are_handled(hand, box):
+    init = _pressed_hand(1)
+    empty = (np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)))
+    result = solve_hoi(hand, init, box, np.eye(4)[None], empty, HOISolveConfig(iterations=30))
+    assert result.hand.pose.shape == (1, 15, 3) and np.isfinite(result.hand.transl).all()
+    assert all(np.isfinite(v).all() for v in result.loss_curve.values())
+    assert result.loss_curve["contact"][-1] == 0.0
+
+
+def test_nan_poses_are_a_clear_error(hand, box):
+    init = _pressed_hand(4)
+    init.pose[2, 5, 1] = np.nan
+    with pytest.raises(ValueError, match=r"initial hand pose contains NaN or inf at frame 2"):
+        solve_hoi(hand, init, box, np.tile(np.eye(4), (4, 1, 1)),
+                  (np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3))), HOISolveConfig(iterations=5))
