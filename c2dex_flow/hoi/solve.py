@@ -5,7 +5,8 @@ Terms (units chosen so that the default weights 8.0 / 0.01 / 10.0 balance):
 - L_contact: mean over frames of the mean over that frame's stable-contact targets of
   ‖v_{t,i} − x^stab_{t,i}‖² (cm²); frames without targets do not count.
 - L_sdf: mean over frames of Σ_v max(0, −φ(v))² (mm²), φ the object's signed distance
-  (positive outside) at every hand vertex v in the object frame.
+  (positive outside) at every hand vertex v in the object frame (vertices farther than
+  `near_band` from the object, re-selected every `refresh_every` iterations, are skipped).
 - L_reg: anchors to the initial estimate and suppresses temporal variation —
   a·‖θ − θ⁰‖² + b·‖ω − ω⁰‖² + c·‖τ − τ⁰‖² + d·‖Δ²τ‖² + e·‖Δ²ω‖² + f·‖Δθ‖² (rad², cm²; each a
   mean over frames and joints), with the sub-weights a–f in `HOISolveConfig` (`reg_*`).
@@ -39,6 +40,7 @@ class HOISolveConfig:
     near_band: float = 0.01      # m: vertices farther than this from the object skip the SDF query
     refresh_every: int = 50      # iterations between updates of the near-vertex set
     log_every: int = 10
+    threads: int = 1             # torch threads (see c2dex_flow.runtime.torch_threads)
     # sub-weights of L_reg (anchors to the initial estimate; temporal terms)
     reg_pose: float = 5.0        # ‖θ − θ⁰‖²
     reg_rot: float = 1.0         # ‖ω − ω⁰‖²
@@ -46,7 +48,6 @@ class HOISolveConfig:
     reg_transl_accel: float = 10.0  # ‖Δ²τ‖² (cm²)
     reg_rot_accel: float = 10.0     # ‖Δ²ω‖²
     reg_pose_velocity: float = 50.0  # ‖Δθ‖²
-    threads: int = 1             # torch threads (see c2dex_flow.runtime.torch_threads)
 
 
 @dataclass
@@ -57,79 +58,110 @@ class SolveResult:
     per_iteration_s: float = 0.0
 
 
+def _mean_sq(x: torch.Tensor) -> torch.Tensor:
+    """Mean over rows of the squared norm of the last axis; 0 for no rows."""
+    return x.pow(2).sum(-1).mean() if x.shape[0] else x.new_zeros(())
+
+
 def _second_difference(x: torch.Tensor) -> torch.Tensor:
-    return x[2:] - 2 * x[1:-1] + x[:-2] if len(x) > 2 else x[:0]
+    return x[2:] - 2 * x[1:-1] + x[:-2]
+
+
+class HOIObjective:
+    """The three loss terms of the solve as a function of (θ, Δω, τ in cm)."""
+
+    def __init__(self, hand_model, init: HandTrajectory, model: ObjectModel, object_poses: np.ndarray,
+                 targets: tuple[np.ndarray, np.ndarray, np.ndarray], cfg: HOISolveConfig,
+                 dtype: torch.dtype = torch.float32) -> None:
+        T = len(init.pose)
+        for name, arr in (("pose", init.pose), ("rot", init.rot), ("transl", init.transl)):
+            bad = ~np.isfinite(np.asarray(arr).reshape(T, -1)).all(axis=1)
+            if bad.any():
+                frame = int(np.flatnonzero(bad)[0])
+                raise ValueError(f"initial hand {name} contains NaN or inf at frame {frame}")
+        self.hand_model, self.model, self.cfg, self.init, self.dtype = hand_model, model, cfg, init, dtype
+        self.T = T
+        as_t = lambda a: torch.tensor(np.asarray(a), dtype=dtype)  # noqa: E731 (copies: inputs may be read-only)
+        self.pose0, self.rot0 = as_t(init.pose), as_t(init.rot)
+        self.t0_cm = as_t(init.transl) * CM
+        self.betas = as_t(init.betas)
+        self.obj_R, self.obj_t = as_t(object_poses[:, :3, :3]), as_t(object_poses[:, :3, 3])
+        frames, verts, points = (np.asarray(a) for a in targets)
+        self.tgt_f = torch.as_tensor(frames, dtype=torch.long)
+        self.tgt_v = torch.as_tensor(verts, dtype=torch.long)
+        self.tgt_x = as_t(points).reshape(-1, 3)
+        per_frame = torch.bincount(self.tgt_f, minlength=T)
+        self.counts = per_frame.clamp(min=1).to(dtype)
+        self.n_contact_frames = max(1, int((per_frame > 0).sum()))
+        self.near_f = self.near_v = None
+
+    def initial_variables(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        return (self.pose0.clone().requires_grad_(True), torch.zeros(self.T, 3, dtype=self.dtype,
+                requires_grad=True), self.t0_cm.clone().requires_grad_(True))
+
+    def vertices(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor) -> torch.Tensor:
+        rot = axis_angle_to_matrix(d_rot) @ self.rot0
+        return self.hand_model(pose, self.betas, rot, t_cm / CM).vertices   # (T, V, 3) world, metres
+
+    def refresh(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor) -> None:
+        """Re-select the (frame, vertex) pairs close enough to the object to need the SDF."""
+        with torch.no_grad():
+            v = self.vertices(pose, d_rot, t_cm)
+            local = torch.einsum("tji,tvj->tvi", self.obj_R, v - self.obj_t[:, None])
+            near = self.model.sdf(local) < self.cfg.near_band
+            self.near_f, self.near_v = torch.nonzero(near, as_tuple=True)
+
+    def __call__(self, pose: torch.Tensor, d_rot: torch.Tensor,
+                 t_cm: torch.Tensor) -> dict[str, torch.Tensor]:
+        if self.near_f is None:
+            self.refresh(pose, d_rot, t_cm)
+        cfg, T = self.cfg, self.T
+        v = self.vertices(pose, d_rot, t_cm)
+        f, i = self.near_f, self.near_v
+        local = torch.einsum("kji,kj->ki", self.obj_R[f], v[f, i] - self.obj_t[f])  # object frame
+        sdf = torch.relu(-self.model.sdf(local) * MM).pow(2).sum() / T
+        if len(self.tgt_f):
+            d2 = ((v[self.tgt_f, self.tgt_v] - self.tgt_x) * CM).pow(2).sum(-1)
+            per_frame = torch.zeros(T, dtype=d2.dtype).index_add(0, self.tgt_f, d2) / self.counts
+            contact = per_frame.sum() / self.n_contact_frames
+        else:
+            contact = v.new_zeros(())
+        reg = (cfg.reg_pose * _mean_sq(pose - self.pose0) + cfg.reg_rot * _mean_sq(d_rot)
+               + cfg.reg_transl * _mean_sq(t_cm - self.t0_cm)
+               + cfg.reg_transl_accel * _mean_sq(_second_difference(t_cm))
+               + cfg.reg_rot_accel * _mean_sq(_second_difference(d_rot))
+               + cfg.reg_pose_velocity * _mean_sq(pose[1:] - pose[:-1]))
+        total = cfg.w_contact * contact + cfg.w_sdf * sdf + cfg.w_reg * reg
+        return {"total": total, "contact": contact, "sdf": sdf, "reg": reg}
+
+    def hand(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor) -> HandTrajectory:
+        with torch.no_grad():
+            rot = (axis_angle_to_matrix(d_rot) @ self.rot0).numpy().astype(np.float64)
+        init = self.init
+        return HandTrajectory(init.side, pose.detach().numpy().astype(np.float64), rot,
+                              (t_cm.detach() / CM).numpy().astype(np.float64), init.betas, init.valid,
+                              init.backend)
 
 
 def solve_hoi(hand_model, init: HandTrajectory, model: ObjectModel, object_poses: np.ndarray,
               targets: tuple[np.ndarray, np.ndarray, np.ndarray], cfg: HOISolveConfig) -> SolveResult:
     """Refine `init` towards the contact targets (frame (K,), vertex (K,), world point (K,3))."""
     with torch_threads(cfg.threads):
-        return _solve(hand_model, init, model, object_poses, targets, cfg)
-
-
-def _solve(hand_model, init: HandTrajectory, model: ObjectModel, object_poses: np.ndarray,
-           targets: tuple[np.ndarray, np.ndarray, np.ndarray], cfg: HOISolveConfig) -> SolveResult:
-    T = len(init.pose)
-    for name, arr in (("pose", init.pose), ("rot", init.rot), ("transl", init.transl)):
-        if not np.isfinite(arr).all():
-            frame = int(np.argwhere(~np.isfinite(arr.reshape(T, -1)))[0][0])
-            raise ValueError(f"initial hand {name} contains NaN or inf at frame {frame}")
-    f32 = torch.float32
-    pose0 = torch.as_tensor(init.pose, dtype=f32)
-    rot0 = torch.as_tensor(init.rot, dtype=f32)
-    t0_cm = torch.as_tensor(init.transl, dtype=f32) * 100
-    betas = torch.as_tensor(init.betas, dtype=f32)
-    obj_R = torch.as_tensor(object_poses[:, :3, :3], dtype=f32)
-    obj_t = torch.as_tensor(object_poses[:, :3, 3], dtype=f32)
-    frames, verts, points = (np.asarray(a) for a in targets)
-    tgt_f = torch.as_tensor(frames, dtype=torch.long)
-    tgt_v = torch.as_tensor(verts, dtype=torch.long)
-    tgt_x = torch.as_tensor(points, dtype=f32)
-    counts = torch.bincount(tgt_f, minlength=T).clamp(min=1).to(f32)
-    n_contact_frames = max(1, int((torch.bincount(tgt_f, minlength=T) > 0).sum()))
-
-    pose = pose0.clone().requires_grad_(True)
-    d_rot = torch.zeros(T, 3, requires_grad=True)
-    t_cm = t0_cm.clone().requires_grad_(True)
-    opt = torch.optim.Adam([pose, d_rot, t_cm], lr=cfg.lr)
-    curve: dict[str, list[float]] = {"iteration": [], "total": [], "contact": [], "sdf": [], "reg": []}
-    near_f = None
-    start = time.perf_counter()
-    for it in range(cfg.iterations):
-        opt.zero_grad()
-        rot = axis_angle_to_matrix(d_rot) @ rot0
-        v = hand_model(pose, betas, rot, t_cm / 100).vertices            # (T, V, 3) world, metres
-        if near_f is None or it % cfg.refresh_every == 0:
-            with torch.no_grad():  # (frame, vertex) pairs close enough to the object to matter
-                local_all = torch.einsum("tji,tvj->tvi", obj_R, v - obj_t[:, None])
-                near_f, near_v = torch.nonzero(model.sdf(local_all) < cfg.near_band, as_tuple=True)
-        sel = v[near_f, near_v]                                           # (K, 3)
-        local = torch.einsum("kji,kj->ki", obj_R[near_f], sel - obj_t[near_f])  # object frame
-        phi = model.sdf(local)
-        l_sdf = torch.relu(-phi * MM).pow(2).sum() / T
-        if len(tgt_f):
-            d2 = ((v[tgt_f, tgt_v] - tgt_x) * CM).pow(2).sum(-1)
-            l_contact = (torch.zeros(T).index_add(0, tgt_f, d2) / counts).sum() / n_contact_frames
-        else:
-            l_contact = torch.zeros(())
-        l_reg = (cfg.reg_pose * (pose - pose0).pow(2).sum(-1).mean()
-                 + cfg.reg_rot * d_rot.pow(2).sum(-1).mean()
-                 + cfg.reg_transl * (t_cm - t0_cm).pow(2).sum(-1).mean()
-                 + cfg.reg_transl_accel * _second_difference(t_cm).pow(2).sum(-1).mean().nan_to_num(0.0)
-                 + cfg.reg_rot_accel * _second_difference(d_rot).pow(2).sum(-1).mean().nan_to_num(0.0)
-                 + cfg.reg_pose_velocity * (pose[1:] - pose[:-1]).pow(2).sum(-1).mean().nan_to_num(0.0))
-        loss = cfg.w_contact * l_contact + cfg.w_sdf * l_sdf + cfg.w_reg * l_reg
-        loss.backward()
-        opt.step()
-        if it % cfg.log_every == 0 or it == cfg.iterations - 1:
-            for k, val in (("iteration", it), ("total", loss), ("contact", l_contact), ("sdf", l_sdf),
-                           ("reg", l_reg)):
-                curve[k].append(float(val.detach()) if torch.is_tensor(val) else float(val))
-    wall = time.perf_counter() - start
-    with torch.no_grad():
-        rot = (axis_angle_to_matrix(d_rot) @ rot0).numpy().astype(np.float64)
-    solved = HandTrajectory(init.side, pose.detach().numpy().astype(np.float64), rot,
-                            (t_cm.detach() / 100).numpy().astype(np.float64), init.betas, init.valid,
-                            init.backend)
-    return SolveResult(solved, curve, wall, wall / max(1, cfg.iterations))
+        objective = HOIObjective(hand_model, init, model, object_poses, targets, cfg)
+        variables = objective.initial_variables()
+        opt = torch.optim.Adam(list(variables), lr=cfg.lr)
+        curve: dict[str, list[float]] = {"iteration": [], "total": [], "contact": [], "sdf": [], "reg": []}
+        start = time.perf_counter()
+        for it in range(cfg.iterations):
+            if it % cfg.refresh_every == 0:
+                objective.refresh(*variables)
+            opt.zero_grad()
+            terms = objective(*variables)
+            terms["total"].backward()
+            opt.step()
+            if it % cfg.log_every == 0 or it == cfg.iterations - 1:
+                curve["iteration"].append(it)
+                for k, value in terms.items():
+                    curve[k].append(float(value.detach()))
+        wall = time.perf_counter() - start
+        return SolveResult(objective.hand(*variables), curve, wall, wall / max(1, cfg.iterations))
