@@ -35,6 +35,8 @@ params:
     fill_unstable: false   # true: frames no stable contact covers keep their observed targets (our option)
     dbscan_eps: 0.01       # m: DBSCAN neighbourhood in the canonical object frame
     min_samples: 5         # DBSCAN core-point size
+  objects:
+    convex: {threshold: 0.05, max_convex_hull: 16, seed: 0}   # CoACD, for MuJoCo collisions
   segments:
     eps_theta: 0.2         # rad: ‖θ_{t+1} − θ_t‖ over the 45 finger angles
     eps_trans: 0.004       # m: frame-to-frame change of the wrist position in the object frame
@@ -74,6 +76,10 @@ tasks:
     fn: tasks/perception.py:import_ground_truth
     inputs: [source]
 
+  object_convex:
+    fn: tasks/objects.py:convex_parts
+    inputs: [perception]
+    params: [objects.convex]
   contact_obs:
     fn: tasks/hoi.py:contact_obs
     inputs: [perception]
@@ -102,4 +108,5 @@ tasks:
 targets:
   perception: [frames, perception, ground_truth]
   hoi: [hoi_solve]
+  sim-assets: [object_convex]
   hoi-metrics: [hoi_metrics]
