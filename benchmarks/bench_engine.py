@@ -13,13 +13,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from report import write_result
 
 N_TASKS = 9
 
@@ -104,14 +105,9 @@ def main() -> None:
         "status_s": round(statistics.median(status), 3),
         "python_startup_s": round(statistics.median(python_start), 3),
         "goals": {"cached_run_s": 2.0, "status_s": 2.0, "overhead_ms_per_task": 5.0},
-        "machine": {"python": platform.python_version(), "cpus": workers,
-                    "platform": platform.platform()},
-        "measured_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "machine": {"cpus": workers},
     }
-    out_path = Path(args.out)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
+    write_result(args.out, result)
 
 
 if __name__ == "__main__":

@@ -9,7 +9,6 @@ results/bench/hoi.json. Medians over `--repeats` runs of `--iterations` each.
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import tempfile
 import time
@@ -17,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from report import write_result
 
 from c2dex_flow.contacts.observe import observe_contacts
 from c2dex_flow.contacts.segments import stable_segments, wrist_in_object
@@ -79,12 +79,9 @@ def main() -> None:
         "hoi_solve_s_per_sequence": round(statistics.median(r.wall_s for r in runs), 3),
         "per_iteration_ms": round(per_it, 3), "bare_hand_fwd_bwd_ms": round(bare, 3),
         "ratio_iteration_to_bare_hand": round(per_it / bare, 3), "goal_ratio": 2.0,
-        "torch_threads": 1, "measured_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "torch_threads": 1,
     }
-    path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
+    write_result(args.out, result)
 
 
 if __name__ == "__main__":

@@ -10,13 +10,11 @@ Writes results/bench/models.json with the median over repeats (after warm-up) of
 from __future__ import annotations
 
 import argparse
-import json
-import platform
 import statistics
 import time
-from pathlib import Path
 
 import torch
+from report import write_result
 
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.hand import load_human_hand
@@ -76,13 +74,9 @@ def main() -> None:
         "inspire_fk_ms": timed(inspire, args.repeats),
         "sdf_query_ms": timed(sdf, args.repeats), "sdf_points": int(points[..., 0].numel()),
         "goal_ms": 30.0,
-        "machine": {"python": platform.python_version(), "torch": torch.__version__},
-        "measured_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "machine": {"torch": torch.__version__},
     }
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
+    write_result(args.out, result)
 
 
 if __name__ == "__main__":

@@ -10,7 +10,6 @@ Writes results/bench/synth.json:
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import subprocess
 import sys
@@ -19,6 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from report import write_result
 
 from c2dex_flow.hand import load_human_hand
 from c2dex_flow.hand.trajectory import trajectory_keypoints
@@ -51,7 +51,7 @@ def main() -> None:
     parser.add_argument("--n", type=int, default=4, help="sequences per difficulty for the noise table")
     parser.add_argument("--out", default="results/bench/synth.json")
     args = parser.parse_args()
-    result: dict = {"measured_at": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    result: dict = {}
     with tempfile.TemporaryDirectory(prefix="c2dex-synth-") as tmp:
         start = time.perf_counter()
         subprocess.run([sys.executable, "-m", "c2dex_flow.cli", "synth", "--out", f"{tmp}/acc", "--n", "2",
@@ -67,10 +67,7 @@ def main() -> None:
                 rows.append(injected_errors(Path(tmp) / difficulty / f"seq_{i:04d}", hand))
             result[difficulty] = {k: round(statistics.mean(r[k] for r in rows), 3) for k in rows[0]}
             result[difficulty]["sequences"] = args.n
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
+    write_result(args.out, result)
 
 
 if __name__ == "__main__":
