@@ -48,8 +48,8 @@ params:
     w_contact: 8.0
     w_sdf: 0.01
     w_reg: 10.0
-    near_band: 0.01        # m: vertices farther from the object skip the SDF query
-    refresh_every: 50
+    near_band: 0.003       # m: only vertices closer than this to the object get the SDF (only φ < 0 has a gradient)
+    refresh_every: 10     # iterations between re-selections of those vertices
     log_every: 10
     reg_pose: 5.0          # L_reg sub-weights: anchors to the initial estimate …
     reg_rot: 1.0

@@ -37,8 +37,8 @@ class HOISolveConfig:
     w_contact: float = 8.0
     w_sdf: float = 0.01
     w_reg: float = 10.0
-    near_band: float = 0.01      # m: vertices farther than this from the object skip the SDF query
-    refresh_every: int = 50      # iterations between updates of the near-vertex set
+    near_band: float = 0.003     # m: vertices farther than this from the object skip the SDF query
+    refresh_every: int = 10      # iterations between updates of the near-vertex set
     log_every: int = 10
     threads: int = 1             # torch threads (see c2dex_flow.runtime.torch_threads)
     # sub-weights of L_reg (anchors to the initial estimate; temporal terms)
@@ -86,7 +86,7 @@ class HOIObjective:
         self.t0_cm = as_t(init.transl) * CM
         self.betas = as_t(init.betas)
         self.obj_R, self.obj_t = as_t(object_poses[:, :3, :3]), as_t(object_poses[:, :3, 3])
-        frames, verts, points = (np.asarray(a) for a in targets)
+        frames, verts, points = (np.array(a) for a in targets)  # copies: artifacts are read-only
         self.tgt_f = torch.as_tensor(frames, dtype=torch.long)
         self.tgt_v = torch.as_tensor(verts, dtype=torch.long)
         self.tgt_x = as_t(points).reshape(-1, 3)
