@@ -113,14 +113,10 @@ def _gravity(s, options, world_to_cam):
 
 
 def load_perception(source):
-    from c2dex_flow.flow.errors import PipelineError
-    from c2dex_flow.io.adapter_support import load_upstream_track
+    from c2dex_flow.io.adapter_support import load_upstream_track, require_upstream
     from c2dex_flow.io.dexycb import YCB_CLASSES
 
-    if "dynhamr" not in source.files:
-        raise PipelineError(f"DexYCB {source.seq}: perception needs upstream outputs (Dyn-HaMR, SAM 3D, "
-                            "object tracker) on the chosen camera's frames: set the dataset option "
-                            "upstream_root to a folder with <seq>/dynhamr, <seq>/sam3d, <seq>/ob_in_cam")
+    require_upstream(source, "DexYCB", "frames")
     s = _sequence(source.options, source.seq)
     serial = _camera(s, source.options)
     return load_upstream_track(source.files, fps=_fps(source.options), side=s.side, width=SIZE[0],

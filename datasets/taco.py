@@ -130,13 +130,9 @@ def _gravity(options, world_to_cam):
 
 
 def load_perception(source):
-    from c2dex_flow.flow.errors import PipelineError
-    from c2dex_flow.io.adapter_support import load_upstream_track
+    from c2dex_flow.io.adapter_support import load_upstream_track, require_upstream
 
-    if "dynhamr" not in source.files:
-        raise PipelineError(f"TACO {source.seq}: perception needs upstream outputs (Dyn-HaMR, SAM 3D, "
-                            "object tracker) on the chosen camera's video: set the dataset option "
-                            "upstream_root to a folder with <seq>/dynhamr, <seq>/sam3d, <seq>/ob_in_cam")
+    require_upstream(source, "TACO", "video")
     s = _sequence(source.options, source.seq)
     _, cam = _camera(s, source.options)
     side = _choice(source.options, "side", ("right", "left"))

@@ -119,3 +119,13 @@ def load_upstream_track(files: Mapping[str, Path], *, fps: float, side: str, wid
     if gravity_camera is not None:
         track.gravity = track.camera.world_to_cam[0, :3, :3].T @ np.asarray(gravity_camera, np.float64)
     return track
+
+
+def require_upstream(source, dataset: str, frames: str) -> None:
+    """Real-data perception comes from the user's upstream runs: say how to give them."""
+    from c2dex_flow.flow.errors import PipelineError
+
+    if "dynhamr" not in source.files:
+        raise PipelineError(f"{dataset} {source.seq}: perception needs upstream outputs (Dyn-HaMR, SAM 3D, "
+                            f"object tracker) on the chosen camera's {frames}: set the dataset option "
+                            "upstream_root to a folder with <seq>/dynhamr, <seq>/sam3d, <seq>/ob_in_cam")

@@ -14,7 +14,13 @@ import numpy as np
 
 from c2dex_flow.io.errors import FormatError
 from c2dex_flow.io.poses import ROTATION_ATOL
-from c2dex_flow.io.validate import atomic_write_text, check_pose_matrices, read_text_matrix, require_dir
+from c2dex_flow.io.validate import (
+    atomic_write_text,
+    check_pose_matrices,
+    poses_and_frames,
+    read_text_matrix,
+    require_dir,
+)
 
 
 def _list_ids(missing: Sequence[int], limit: int = 10) -> str:
@@ -62,12 +68,7 @@ def load_ob_in_cam(directory: Path | str, allow_gaps: bool = False,
 def write_ob_in_cam(directory: Path | str, poses: np.ndarray, frame_ids: Sequence[int] | None = None) -> Path:
     """Write one `<frame:06d>.txt` per pose (`np.savetxt`, like the tool); ids default to 0..N-1."""
     directory = Path(directory)
-    poses = np.asarray(poses, dtype=np.float64)
-    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
-        raise ValueError(f"poses has shape {poses.shape}, expected (N, 4, 4)")
-    ids = np.arange(len(poses)) if frame_ids is None else np.asarray(frame_ids, dtype=np.int64)
-    if ids.shape != (len(poses),) or len(set(ids.tolist())) != len(ids) or np.any(ids < 0):
-        raise ValueError(f"frame_ids must be {len(poses)} distinct non-negative integers")
+    poses, ids = poses_and_frames(poses, frame_ids)
     check_pose_matrices(directory, "poses", poses, ("frame",))
     directory.mkdir(parents=True, exist_ok=True)
     for frame, pose in zip(ids.tolist(), poses, strict=True):

@@ -17,7 +17,13 @@ import numpy as np
 
 from c2dex_flow.io.errors import FormatError
 from c2dex_flow.io.poses import ROTATION_ATOL
-from c2dex_flow.io.validate import as_float_array, atomic_write_json, check_pose_matrices, read_json
+from c2dex_flow.io.validate import (
+    as_float_array,
+    atomic_write_json,
+    check_pose_matrices,
+    poses_and_frames,
+    read_json,
+)
 
 _REQUIRED = ("scene_name", "frame_idx", "pose_4x4")
 
@@ -90,12 +96,7 @@ def write_proxypose_json(path: Path | str, poses: np.ndarray, frame_idx: Sequenc
 
     `wrap=True` writes `{"predictions": [...]}` instead of the bare list.
     """
-    poses = np.asarray(poses, dtype=np.float64)
-    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
-        raise ValueError(f"poses has shape {poses.shape}, expected (N, 4, 4)")
-    frames = np.arange(len(poses)) if frame_idx is None else np.asarray(frame_idx, dtype=np.int64)
-    if frames.shape != (len(poses),) or len(set(frames.tolist())) != len(frames) or np.any(frames < 0):
-        raise ValueError(f"frame_idx must be {len(poses)} distinct non-negative integers")
+    poses, frames = poses_and_frames(poses, frame_idx, "frame_idx")
     check_pose_matrices(path, "poses", poses, ("frame",))
     records = [{"scene_name": scene_name, "dataset": dataset, "obj_id": obj_id, "object_class": object_class,
                 "frame_idx": int(f), "pose_4x4": pose.tolist(), "time_sec": float(time_sec)}

@@ -235,3 +235,14 @@ def atomic_save_npz(path: Path | str, arrays: Mapping[str, np.ndarray]) -> Path:
     buffer = io.BytesIO()
     np.savez(buffer, **{key: np.asarray(value) for key, value in arrays.items()})
     return atomic_write_bytes(path, buffer.getvalue())
+
+
+def poses_and_frames(poses, frame_ids, ids_name: str = "frame_ids"):
+    """(poses (N, 4, 4) float64, ids (N,) int64) for a pose writer; ids default to 0..N-1."""
+    poses = np.asarray(poses, dtype=np.float64)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+        raise ValueError(f"poses has shape {poses.shape}, expected (N, 4, 4)")
+    ids = np.arange(len(poses)) if frame_ids is None else np.asarray(frame_ids, dtype=np.int64)
+    if ids.shape != (len(poses),) or len(set(ids.tolist())) != len(ids) or np.any(ids < 0):
+        raise ValueError(f"{ids_name} must be {len(poses)} distinct non-negative integers")
+    return poses, ids
