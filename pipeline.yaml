@@ -62,7 +62,7 @@ variants:
   full: {}
   wo_cc: {contacts.stabilize: false}
 
-defaults: {dataset: synth, variants: [full], targets: [perception, hoi-metrics]}
+defaults: {dataset: synth, variants: [full], targets: [perception, hoi-metrics, figures]}
 
 tasks:
   frames:
@@ -99,6 +99,10 @@ tasks:
   hoi_eval:
     fn: tasks/hoi.py:hoi_eval
     inputs: [perception, hoi_solve, ground_truth, segments, contact_obs]
+  hoi_figure:
+    fn: tasks/figures.py:hoi_figure
+    inputs: [perception, hoi_solve, stable_contacts]
+    export: {hoi.png: "results/{dataset}/figures/{seq}_{variant}_hoi.png"}
   hoi_metrics:
     fn: tasks/hoi.py:hoi_metrics
     scope: report
@@ -110,3 +114,4 @@ targets:
   hoi: [hoi_solve]
   sim-assets: [object_convex]
   hoi-metrics: [hoi_metrics]
+  figures: [hoi_figure]
