@@ -94,6 +94,7 @@ class HOIObjective:
         self.counts = per_frame.clamp(min=1).to(dtype)
         self.n_contact_frames = max(1, int((per_frame > 0).sum()))
         self.near_f = self.near_v = None
+        self.radius = float(np.linalg.norm(model.mesh.vertices, axis=1).max())
 
     def initial_variables(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         return (self.pose0.clone().requires_grad_(True), torch.zeros(self.T, 3, dtype=self.dtype,
@@ -106,17 +107,22 @@ class HOIObjective:
     def refresh(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor) -> None:
         """Re-select the (frame, vertex) pairs close enough to the object to need the SDF."""
         with torch.no_grad():
-            v = self.vertices(pose, d_rot, t_cm)
-            local = torch.einsum("tji,tvj->tvi", self.obj_R, v - self.obj_t[:, None])
-            near = self.model.sdf(local) < self.cfg.near_band
-            self.near_f, self.near_v = torch.nonzero(near, as_tuple=True)
+            self._select(self.vertices(pose, d_rot, t_cm))
 
-    def __call__(self, pose: torch.Tensor, d_rot: torch.Tensor,
-                 t_cm: torch.Tensor) -> dict[str, torch.Tensor]:
-        if self.near_f is None:
-            self.refresh(pose, d_rot, t_cm)
+    def _select(self, v: torch.Tensor) -> None:
+        with torch.no_grad():
+            local = torch.einsum("tji,tvj->tvi", self.obj_R, v - self.obj_t[:, None])
+            # a vertex outside the object's bounding sphere (+ band) cannot be near its surface
+            f, i = torch.nonzero(local.norm(dim=-1) < self.radius + self.cfg.near_band, as_tuple=True)
+            near = self.model.sdf(local[f, i]) < self.cfg.near_band
+            self.near_f, self.near_v = f[near], i[near]
+
+    def __call__(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor,
+                 refresh: bool = False) -> dict[str, torch.Tensor]:
         cfg, T = self.cfg, self.T
         v = self.vertices(pose, d_rot, t_cm)
+        if refresh or self.near_f is None:
+            self._select(v.detach())
         f, i = self.near_f, self.near_v
         local = torch.einsum("kji,kj->ki", self.obj_R[f], v[f, i] - self.obj_t[f])  # object frame
         sdf = torch.relu(-self.model.sdf(local) * MM).pow(2).sum() / T
@@ -153,10 +159,8 @@ def solve_hoi(hand_model, init: HandTrajectory, model: ObjectModel, object_poses
         curve: dict[str, list[float]] = {"iteration": [], "total": [], "contact": [], "sdf": [], "reg": []}
         start = time.perf_counter()
         for it in range(cfg.iterations):
-            if it % cfg.refresh_every == 0:
-                objective.refresh(*variables)
             opt.zero_grad()
-            terms = objective(*variables)
+            terms = objective(*variables, refresh=it % cfg.refresh_every == 0)
             terms["total"].backward()
             opt.step()
             if it % cfg.log_every == 0 or it == cfg.iterations - 1:
