@@ -124,7 +124,8 @@ class HOIObjective:
         if refresh or self.near_f is None:
             self._select(v.detach())
         f, i = self.near_f, self.near_v
-        local = torch.einsum("kji,kj->ki", self.obj_R[f], v[f, i] - self.obj_t[f])  # object frame
+        # all vertices to the object frame in one batched product, then the near ones
+        local = torch.bmm(v - self.obj_t[:, None], self.obj_R)[f, i]
         sdf = torch.relu(-self.model.sdf(local) * MM).pow(2).sum() / T
         if len(self.tgt_f):
             d2 = ((v[self.tgt_f, self.tgt_v] - self.tgt_x) * CM).pow(2).sum(-1)
