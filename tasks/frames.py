@@ -6,12 +6,11 @@ import numpy as np
 
 from c2dex_flow.io.rosbag import iter_bag_images
 from c2dex_flow.io.video import (
+    decode_video,
     frame_digest,
     image_sequence,
-    iter_frames,
     iter_images,
     match_frame_count,
-    probe_video,
 )
 
 
@@ -23,12 +22,7 @@ def _decode(source):
         images = iter_bag_images(bag, source.options.get("bag_topic"))
         return [(i, stamp, image) for i, (stamp, image) in enumerate(images)], bag
     if "video" in files:
-        video = files["video"]
-        info = probe_video(video)
-        frames = list(iter_frames(video))
-        if info.n_frames and len(frames) < info.n_frames:
-            raise ValueError(f"{video}: truncated: header says {info.n_frames} frames, decoded {len(frames)}")
-        return frames, video
+        return decode_video(files["video"])[1], files["video"]
     folder = files["frames"]  # an image folder (DexYCB colour frames)
     frames = list(iter_images(image_sequence(folder, "color_"), float(source.options.get("fps", 30.0))))
     return frames, folder

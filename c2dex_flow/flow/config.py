@@ -167,10 +167,10 @@ def _build(path: Path, raw: Mapping, overrides: Sequence[str]) -> Pipeline:
     folder = {k: (root / str(paths.get(k, k))).resolve()
               for k in ("tasks", "datasets", "cache", "results")}
     params = _section(path, raw, "params", {})
-    datasets = _parse_datasets(path, _section(path, raw, "datasets", {}), root)
+    datasets = _parse_datasets(path, _section(path, raw, "datasets", {}))
     set_params, set_data = _parse_overrides(overrides)
     params = P.overlay(params, set_params, "--set")
-    datasets = _apply_dataset_overrides(datasets, set_data, root)
+    datasets = _apply_dataset_overrides(datasets, set_data)
     variants = _parse_variants(path, _section(path, raw, "variants", {}), params)
     tasks = _parse_tasks(path, _section(path, raw, "tasks", {}), params, folder["tasks"])
     targets = _parse_targets(path, _section(path, raw, "targets", {}), tasks)
@@ -220,7 +220,7 @@ def _parse_overrides(overrides: Sequence[str]) -> tuple[dict[str, Any], dict[str
     return set_params, set_data
 
 
-def _parse_datasets(path: Path, raw: Mapping, root: Path) -> dict[str, DatasetSpec]:
+def _parse_datasets(path: Path, raw: Mapping) -> dict[str, DatasetSpec]:
     out: dict[str, DatasetSpec] = {}
     for name, spec in raw.items():
         if not isinstance(spec, Mapping) or "adapter" not in spec:
@@ -230,8 +230,8 @@ def _parse_datasets(path: Path, raw: Mapping, root: Path) -> dict[str, DatasetSp
     return out
 
 
-def _apply_dataset_overrides(datasets: dict[str, DatasetSpec], set_data: Mapping[str, Any],
-                             root: Path) -> dict[str, DatasetSpec]:
+def _apply_dataset_overrides(datasets: dict[str, DatasetSpec],
+                             set_data: Mapping[str, Any]) -> dict[str, DatasetSpec]:
     for dotted, value in set_data.items():
         name, _, option = dotted.partition(".")
         if name not in datasets:

@@ -77,15 +77,22 @@ def iter_frames(path: Path | str) -> Iterator[tuple[int, float, np.ndarray]]:
         cap.release()
 
 
-def read_video(path: Path | str, check_truncation: bool = True) -> tuple[VideoInfo, np.ndarray]:
-    """All frames as a (T, H, W, 3) BGR array, checked against the header's frame count."""
+def decode_video(path: Path | str, check_truncation: bool = True
+                 ) -> tuple[VideoInfo, list[tuple[int, float, np.ndarray]]]:
+    """Every decoded (index, timestamp, BGR image), checked against the header's frame count."""
     info = probe_video(path)
-    frames = [f for _, _, f in iter_frames(path)]
+    frames = list(iter_frames(path))
     if not frames:
         raise FormatError(path, "no frame could be decoded")
     if check_truncation and info.n_frames > 0 and len(frames) < info.n_frames:
         raise FormatError(path, f"truncated: header says {info.n_frames} frames, decoded {len(frames)}")
-    return info, np.stack(frames)
+    return info, frames
+
+
+def read_video(path: Path | str, check_truncation: bool = True) -> tuple[VideoInfo, np.ndarray]:
+    """All frames as a (T, H, W, 3) BGR array (see `decode_video`)."""
+    info, frames = decode_video(path, check_truncation)
+    return info, np.stack([f for _, _, f in frames])
 
 
 def write_video(path: Path | str, frames: np.ndarray, fps: float) -> Path:

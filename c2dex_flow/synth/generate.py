@@ -58,6 +58,12 @@ def _camera(cfg: SynthConfig, target: np.ndarray, approach: np.ndarray,
     return PinholeCamera(K, look_at(eye, target), cfg.width, cfg.height)
 
 
+def _rest_wrist(hand, shape: torch.Tensor) -> np.ndarray:
+    """The rest wrist j0 of a shaped hand (MANO convention: rotations act about it)."""
+    with torch.no_grad():
+        return hand(torch.zeros(1, 15, 3), shape).keypoints[0, 0].numpy().astype(np.float64)
+
+
 def _posed(mesh: trimesh.Trimesh, pose: np.ndarray) -> np.ndarray:
     return mesh.vertices @ pose[:3, :3].T + pose[:3, 3]
 
@@ -116,8 +122,7 @@ def generate_sequence(out_dir: Path, index: int, cfg: SynthConfig, hand=None) ->
                 model = ObjectModel.from_trimesh(mesh, name=obj_name)
         else:
             raise RuntimeError(f"{name}: no object of {', '.join(objects)} could be grasped")
-    with torch.no_grad():
-        wrist = hand(torch.zeros(1, 15, 3), shape).keypoints[0, 0].numpy().astype(np.float64)
+    wrist = _rest_wrist(hand, shape)
     n_frames = int(rng.integers(cfg.min_frames, cfg.max_frames + 1))
     yaw = rng.uniform(-np.pi, np.pi)
     rest = np.eye(4)
@@ -138,7 +143,7 @@ def generate_sequence(out_dir: Path, index: int, cfg: SynthConfig, hand=None) ->
         color = CATALOG[obj_name].color
         frames = _render_video(cam, hand_verts, faces, mesh, motion.object_poses, color)
         write_video(paths.video, frames, cfg.fps)
-        upstream = _write_upstream(paths, name, cfg, rng, cam, hand, shape, motion, mesh, hand_verts)
+        upstream = _write_upstream(paths, name, cfg, rng, cam, hand, shape, wrist, motion, mesh, hand_verts)
         E = cam.world_to_cam
         meta = {
             "seq": name, "object": obj_name, "fps": cfg.fps, "n_frames": n_frames,
@@ -166,13 +171,11 @@ def generate_sequence(out_dir: Path, index: int, cfg: SynthConfig, hand=None) ->
 
 
 def _write_upstream(paths: SequencePaths, name: str, cfg: SynthConfig, rng: np.random.Generator,
-                    cam: PinholeCamera, hand, shape: torch.Tensor, motion: Motion,
+                    cam: PinholeCamera, hand, shape: torch.Tensor, wrist: np.ndarray, motion: Motion,
                     mesh: trimesh.Trimesh, hand_verts: np.ndarray) -> dict[str, np.ndarray]:
     noise = cfg.noise
     E = cam.world_to_cam
     T = motion.n_frames
-    with torch.no_grad():
-        wrist = hand(torch.zeros(1, 15, 3), shape).keypoints[0, 0].numpy().astype(np.float64)
     # ground truth in the camera frame (a static-camera Dyn-HaMR run's world frame)
     rot_cam = E[:3, :3] @ motion.hand_rot
     wrist_cam = (wrist + motion.hand_transl) @ E[:3, :3].T + E[:3, 3]
@@ -180,9 +183,7 @@ def _write_upstream(paths: SequencePaths, name: str, cfg: SynthConfig, rng: np.r
     occluded = occluded_fraction(cam, hand_verts, posed)
     obs = observe_hand(rot_cam, wrist_cam, motion.hand_pose, shape.numpy().astype(np.float64), occluded,
                        noise.hand, rng)
-    with torch.no_grad():
-        wrist_obs = hand(torch.zeros(1, 15, 3), torch.as_tensor(obs["betas"], dtype=torch.float32))
-    j0 = wrist_obs.keypoints[0, 0].numpy().astype(np.float64)
+    j0 = _rest_wrist(hand, torch.as_tensor(obs["betas"], dtype=torch.float32))
     K = cam.K
     result = DynHamrResult(
         trans=(obs["wrist"] - j0)[None], root_orient=Rotation.from_matrix(obs["rot"]).as_rotvec()[None],
