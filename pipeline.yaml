@@ -65,6 +65,7 @@ params:
           entropy_coef: 0.0, gamma: 0.99, lam: 0.95, desired_kl: 0.01, hidden: [128, 128],
           init_std: 0.37, head_gain: 0.01, seed: 0}   # 2-core CPU budget (docs/sim.md)
   hoi:
+    refine: true           # false: the imported HOI, unrefined (the keypoint pipelines of Table I)
     iterations: 1000
     lr: 0.005
     w_contact: 8.0
@@ -80,6 +81,9 @@ params:
     reg_rot_accel: 10.0
     reg_pose_velocity: 50.0
     contact_scale: 2.0     # cm: > 0 makes L_contact robust (Geman–McClure; our option, hoi/solve.py)
+
+  report:
+    profile: full          # full | quick: named in every table caption (make demo runs quick)
 
   # --- retargeting (issue 9; tasks/retarget.py) -------------------------------------------
   retarget:
@@ -108,6 +112,9 @@ variants:
   anyteleop: {retarget.method: anyteleop}
   dexpilot: {retarget.method: dexpilot}
   geort: {retarget.method: geort}
+  # --- Table I's keypoint pipelines: dex-retargeting on the imported (unrefined) HOI, same RL ---
+  kp_vector: {hoi.refine: false, retarget.method: anyteleop}
+  kp_dexpilot: {hoi.refine: false, retarget.method: dexpilot}
 
 defaults: {dataset: synth, variants: [full], targets: [import, hoi-metrics, figures]}
 
@@ -217,6 +224,7 @@ tasks:
   table_retarget:
     fn: tasks/retarget.py:table_retarget
     scope: report
+    variants: [full, dexpilot, anyteleop, geort]
     inputs: [gt_retarget_eval]
     params: [retarget.hand]
     export: {table_retarget.csv: "results/{dataset}/table_retarget.csv",
@@ -239,6 +247,33 @@ tasks:
     inputs: [replay, rl_refine]
     export: {rl_success.csv: "results/{dataset}/rl_success.csv"}
 
+  # --- the paper's Tables I, II, IV (issue 11; tasks/tables.py); each spans its own variants ---
+  table_e2e:
+    fn: tasks/tables.py:table_e2e
+    scope: report
+    variants: [full, kp_vector, kp_dexpilot]
+    inputs: [rl_refine]
+    params: [report.profile, hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
+    export: {table_e2e.csv: "results/{dataset}/table_e2e.csv", table_e2e.md: "results/{dataset}/table_e2e.md",
+             table_e2e.tex: "results/{dataset}/table_e2e.tex"}
+  table_hoi:
+    fn: tasks/tables.py:table_hoi
+    scope: report
+    variants: [full, wo_cc]
+    inputs: [init_eval, hoi_eval]
+    params: [report.profile, hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
+    export: {table_hoi.csv: "results/{dataset}/table_hoi.csv", table_hoi.md: "results/{dataset}/table_hoi.md",
+             table_hoi.tex: "results/{dataset}/table_hoi.tex"}
+  table_ablation:
+    fn: tasks/tables.py:table_ablation
+    scope: report
+    variants: [wo_cc, wo_lap, wo_cpl, full]
+    inputs: [rl_refine]
+    params: [report.profile, hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
+    export: {table_ablation.csv: "results/{dataset}/table_ablation.csv",
+             table_ablation.md: "results/{dataset}/table_ablation.md",
+             table_ablation.tex: "results/{dataset}/table_ablation.tex"}
+
 targets:
   import: [frames, perception, ground_truth]   # a target may not share a task's name
   retarget: [retarget_solve]
@@ -251,6 +286,10 @@ targets:
   sim-replay: [replay]
   rl: [rl_refine]
   rl-eval: [rl_eval]
+  table-e2e: [table_e2e]              # Table I
+  table-hoi: [table_hoi]              # Table II
+  table-ablation: [table_ablation]    # Table IV
+  tables: [table_e2e, table_hoi, table_retarget, table_ablation]
 
 # allowed values, checked at load for params, --set and every variant (docs/engine.md)
 checks:
@@ -259,6 +298,7 @@ checks:
              min_samples: {min: 1}}
   eval: {sd_frames: {min: 1}, cd_frames: {min: 1}}
   segments: {eps_theta: {above: 0}, eps_trans: {above: 0}, eps_rot: {above: 0}, smooth: {min: 0}}
+  report: {profile: {choices: [full, quick]}}
   hoi: {iterations: {min: 0}, lr: {above: 0}, near_band: {above: 0}, refresh_every: {min: 1}, log_every: {min: 1},
         contact_scale: {min: 0}}
   sim:

@@ -103,8 +103,13 @@ def _stable_of(ctx, track_input: str, obs_input: str, segments_input: str) -> No
 
 def hoi_solve(ctx):
     track = read_hoi(ctx.input("perception"))
+    params = dict(ctx.params["hoi"])
+    if not params.pop("refine"):  # the keypoint pipelines of Table I: the imported HOI, unrefined
+        write_hoi(ctx.out, track)
+        ctx.out.info["refined"] = False
+        return
     t = ctx.input("stable_contacts").table("targets")
-    cfg = HOISolveConfig(**ctx.params["hoi"])
+    cfg = HOISolveConfig(**params)
     model = ObjectModel.from_trimesh(track.object.mesh, name=track.object.name)
     note_repair(ctx, model)
     result = solve_hoi(_hand_model(ctx, track), track.hand, model, track.object.poses,

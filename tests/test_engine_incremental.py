@@ -166,3 +166,27 @@ def test_progress_bar_shows_per_task_counts(toy):
     proc = toy.c2dex("run", "--progress", "-j", "2")
     assert "task/s" in proc.stderr or "task]" in proc.stderr
     assert "all done" in proc.stderr
+
+
+def test_report_task_spans_its_own_variants(toy):
+    """A report task with `variants:` computes exactly those variants' upstream, whatever the run's."""
+    toy.edit("pipeline.yaml", "    scope: report\n    inputs: [summary]",
+             "    scope: report\n    variants: [shifted]\n    inputs: [summary]")
+    toy.c2dex("run", "report")  # the run's default variant is `base`: only `shifted` is needed
+    assert toy.computed() == {"load": N_SEQ, "transform": N_SEQ, "combine": N_SEQ, "summary": 1,
+                              "compare": 1}
+    rows = (toy.root / "results/toy/compare.csv").read_text().splitlines()
+    assert len(rows) == 1 + N_SEQ and all(r.startswith("shifted,") for r in rows[1:])
+    toy.c2dex("run", "report", "--variant", "base", "--variant", "shifted")  # the same report node
+    assert toy.computed() == {}
+
+
+def test_report_task_variants_are_checked_at_load(toy):
+    toy.edit("pipeline.yaml", "    scope: report\n    inputs: [summary]",
+             "    scope: report\n    variants: [shiftd]\n    inputs: [summary]")
+    proc = toy.c2dex("status", check=False)
+    assert proc.returncode != 0 and "tasks.compare.variants: unknown variant 'shiftd'" in proc.stderr
+    toy.edit("pipeline.yaml", "    variants: [shiftd]\n", "")
+    toy.edit("pipeline.yaml", "    scope: aggregate\n", "    scope: aggregate\n    variants: [shifted]\n")
+    proc = toy.c2dex("status", check=False)
+    assert proc.returncode != 0 and "only report tasks span their own variants" in proc.stderr

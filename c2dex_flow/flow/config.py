@@ -45,6 +45,7 @@ class TaskSpec:
     version: str | None = None
     exports: tuple[tuple[str, str], ...] = ()  # (file in artifact, path template under root)
     doc: str = ""
+    variants: tuple[str, ...] = ()  # report tasks: the variants it spans, whatever the run's
 
     @property
     def fn_ref(self) -> str:
@@ -199,7 +200,7 @@ def _build(path: Path, raw: Mapping, overrides: Sequence[str]) -> Pipeline:
     P.apply_checks("--set", params, checks)
     for name, overlay in variants.items():
         P.apply_checks(f"{path}: variants.{name}", P.overlay(params, overlay, name), checks)
-    tasks = _parse_tasks(path, _section(path, raw, "tasks", {}), params, folder)
+    tasks = _parse_tasks(path, _section(path, raw, "tasks", {}), params, folder, variants)
     targets, target_variants = _parse_targets(path, _section(path, raw, "targets", {}), tasks, variants)
     defaults = _section(path, raw, "defaults", {})
     default_dataset = defaults.get("dataset", next(iter(datasets), None))
@@ -284,7 +285,7 @@ def _parse_variants(path: Path, raw: Mapping, params: Mapping) -> dict[str, dict
 
 
 _TASK_KEYS = {"fn", "scope", "inputs", "optional", "params", "resources", "schema", "version",
-              "export", "doc"}
+              "variants", "export", "doc"}
 
 
 def _defines(module_path: Path, func_name: str) -> bool:
@@ -332,8 +333,25 @@ def _check_export(where: str, scope: str, name: str, template: str) -> None:
         raise PipelineError(f"{where}: export {template!r} must be a path inside the results folder")
 
 
+def _task_variants(where: str, decl: Mapping, scope: str, variants: Mapping) -> tuple[str, ...]:
+    """A report task's own `variants:` (the variants it spans whatever the run's), checked."""
+    if "variants" not in decl:
+        return ()
+    if scope != "report":
+        raise PipelineError(f"{where}.variants: only report tasks span their own variants "
+                            f"(this task's scope is {scope})")
+    names = _str_list(where + ".variants", decl["variants"])
+    if not names:
+        raise PipelineError(f"{where}.variants: expected at least one variant")
+    for v in names:
+        if v not in variants:
+            raise PipelineError(f"{where}.variants: unknown variant '{v}' "
+                                f"(known: {', '.join(sorted(variants))})")
+    return tuple(dict.fromkeys(names))
+
+
 def _parse_tasks(path: Path, raw: Mapping, params: Mapping,
-                 folder: Mapping[str, Path]) -> dict[str, TaskSpec]:
+                 folder: Mapping[str, Path], variants: Mapping) -> dict[str, TaskSpec]:
     tasks_dir = folder["tasks"]
     specs: dict[str, TaskSpec] = {}
     for name, decl in raw.items():
@@ -389,7 +407,7 @@ def _parse_tasks(path: Path, raw: Mapping, params: Mapping,
             resources=Resources(float(res.get("cpu", 1)), float(res.get("gpu", 0))),
             schema=schema, version=None if version is None else str(version),
             exports=tuple((str(k), str(v)) for k, v in exports.items()),
-            doc=str(decl.get("doc", "")))
+            doc=str(decl.get("doc", "")), variants=_task_variants(where, decl, scope, variants))
     _check_inputs(path, specs)
     order = _topological(path, specs)
     return {name: specs[name] for name in order}

@@ -170,17 +170,32 @@ class Session:
         chosen = list(seqs) if seqs else all_seqs
         for v in variants:
             pipeline.variant_params(v)
-        out: list[Node] = []
-        for name in pipeline.upstream_closure(task_names):
+        self._chosen[dataset] = chosen
+        # demand-driven: the named tasks' nodes, then what they read (a report task with its own
+        # `variants:` brings those variants' upstream nodes, whatever the run's variants)
+        stack: list[Node] = []
+        for name in pipeline.expand_names(task_names):
             spec = pipeline.tasks[name]
             if spec.scope == "sequence":
-                out.extend(Node(name, dataset, s, v) for v in variants for s in chosen)
+                stack.extend(Node(name, dataset, s, v) for v in variants for s in chosen)
             elif spec.scope == "aggregate":
-                out.extend(Node(name, dataset, None, v) for v in variants)
+                stack.extend(Node(name, dataset, None, v) for v in variants)
             else:
-                out.append(Node(name, dataset, None, None, tuple(variants)))
-        self._chosen[dataset] = chosen
-        return out
+                stack.append(Node(name, dataset, None, None, spec.variants or tuple(variants)))
+        seen: set[Node] = set()
+        while stack:
+            node = stack.pop()
+            if node in seen:
+                continue
+            seen.add(node)
+            for up in self.upstream(node).values():
+                stack.extend(up.values() if isinstance(up, dict) else [up])
+        task_pos = {name: i for i, name in enumerate(pipeline.tasks)}
+        extra = [v for n in seen for v in n.variants if v not in variants]
+        var_pos = {v: i for i, v in enumerate(dict.fromkeys([*variants, *sorted(extra)]))}
+        seq_pos = {s: i for i, s in enumerate(chosen)}
+        return sorted(seen, key=lambda n: (task_pos[n.task], -1 if n.variant is None else var_pos[n.variant],
+                                           -1 if n.seq is None else seq_pos[n.seq], n.variants))
 
     def chosen_sequences(self, dataset: str) -> list[str]:
         return self._chosen.get(dataset) or self.sequences(dataset)

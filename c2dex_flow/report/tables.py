@@ -41,6 +41,13 @@ def method_means(per_seq: Mapping[str, Sequence[Mapping[str, float]]], columns: 
     return rows
 
 
+def count_cell(k: int, n: int) -> str:
+    """A success count in the paper's style: `26/45`."""
+    if not 0 <= k <= n:
+        raise ValueError(f"count {k} of {n}: expected 0 ≤ k ≤ n")
+    return f"{k}/{n}"
+
+
 def _cell(value: object, digits: int) -> str:
     if isinstance(value, float):
         return "–" if math.isnan(value) else f"{value:.{digits}f}"

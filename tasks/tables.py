@@ -1,0 +1,116 @@
+"""The paper's Tables I, II and IV as report tasks (Table III is `tasks/retarget.py`'s). Thin: the
+per-sequence metrics come from the evaluation tasks; `c2dex_flow.report.tables` makes the rows
+and typesets them. Each writes `<stem>.{csv,md,tex}`; success columns are fractions in the CSV
+and counts in the paper's style (26/45) in the Markdown and LaTeX.
+"""
+
+from c2dex_flow.report.tables import count_cell, latex_tabular, markdown_table, method_means
+
+E2E_METHODS = {"full": "c2dex", "kp_vector": "kp_vector", "kp_dexpilot": "kp_dexpilot"}   # Table I
+ABLATION_METHODS = {"wo_cc": "wo_cc", "wo_lap": "wo_lap", "wo_cpl": "wo_cpl", "full": "full"}   # IV
+HOI_METHODS = ("init", "wo_cc", "c2dex")                                                       # II
+E2E_COLUMNS = ("success_relaxed", "success_strict", "ate_pos_m", "ate_rot_rad")
+HOI_COLUMNS = ("sd_cm", "pmpjpe_mm", "mpjpe_mm", "cd_cm2", "f5_pct", "contact_f1")
+E2E_MD = ("method", "n", "success (0.10 m, 1.00 rad)", "success (0.10 m, 0.50 rad)", "ATE-pos (m)",
+          "ATE-rot (rad)")
+E2E_TEX = ("Method", "$n$", r"Succ.\ ($0.10$\,m, $1.00$\,rad)", r"Succ.\ ($0.10$\,m, $0.50$\,rad)",
+           r"ATE$_t$ (m)", r"ATE$_R$ (rad)")
+HOI_MD = ("method", "n", "SD (cm)", "P-MPJPE (mm)", "MPJPE (mm)", "CD (cm²)", "F@5 (%)", "contact F1")
+HOI_TEX = ("Method", "$n$", "SD (cm)", "P-MPJPE (mm)", "MPJPE (mm)", r"CD (cm$^2$)", r"F@5 (\%)",
+           r"Contact F$_1$")
+
+
+def _budget(ctx) -> str:
+    """The compute budget the numbers were made with, from the parameters themselves."""
+    p = ctx.params
+    return (f"{p['report.profile']} profile: HOI {p['hoi.iterations']} iterations, retargeting "
+            f"{p['retarget.solve.iterations']} iterations, PPO {p['sim.ppo.iterations']} iterations × "
+            f"{p['sim.env.num_envs']} envs")
+
+
+def _caption(ctx, what: str, seqs: set[str], generators: set[str]) -> str:
+    return (f"{what} on dataset '{ctx.dataset}' ({len(seqs)} sequences, generator "
+            f"{', '.join(sorted(generators)) or 'unknown'}; {_budget(ctx)}).")
+
+
+def _write(ctx, stem: str, header_csv, header_md, header_tex, rows_csv, rows_typeset, caption, digits):
+    ctx.out.write_csv(f"{stem}.csv", header_csv, rows_csv)
+    ctx.out.path(f"{stem}.md").write_text(markdown_table(header_md, rows_typeset, caption, digits))
+    ctx.out.path(f"{stem}.tex").write_text(latex_tabular(header_tex, rows_typeset, caption, digits))
+
+
+def _success_table(ctx, methods: dict[str, str], stem: str, what: str) -> None:
+    """Rows from `rl_refine`'s per-sequence metrics of each variant in `methods`."""
+    per_seq: dict[str, list[dict[str, float]]] = {}
+    seqs: set[str] = set()
+    generators: set[str] = set()
+    for label, art in sorted(ctx.input("rl_refine").items()):
+        variant, seq = label.split("/", 1)
+        if variant not in methods:
+            continue
+        t = art.table("metrics")
+        seqs.add(seq)
+        generators.update(str(g) for g in t.get("generator", ["unknown"]))
+        per_seq.setdefault(methods[variant], []).append({k: float(t[k][0]) for k in E2E_COLUMNS})
+    missing = [m for m in methods.values() if m not in per_seq]
+    if missing:
+        raise ValueError(f"{stem}: no executed sequences for {', '.join(missing)} (run its variants)")
+    rows = method_means(per_seq, E2E_COLUMNS, order=list(methods.values()))
+    typeset = []
+    for row in rows:
+        name, n = row[0], row[1]
+        counts = [int(round(sum(s[c] for s in per_seq[name]))) for c in E2E_COLUMNS[:2]]
+        typeset.append([name, n, count_cell(counts[0], n), count_cell(counts[1], n), *row[4:]])
+    caption = _caption(ctx, what, seqs, generators) + (
+        " Success: the executed object trajectory's mean position error ≤ 0.10 m and mean rotation "
+        "error ≤ the threshold; an invalid execution fails. ATEs are means over valid executions.")
+    _write(ctx, stem, ["method", "n_seq", *E2E_COLUMNS], E2E_MD, E2E_TEX, rows, typeset, caption, 3)
+
+
+def table_e2e(ctx):
+    """Table I: end-to-end success of C2Dex against the keypoint pipelines (dex-retargeting's
+    vector and DexPilot on the imported HOI), all followed by the same residual RL."""
+    _success_table(ctx, E2E_METHODS, "table_e2e", "End-to-end execution (residual RL in MuJoCo)")
+
+
+def table_ablation(ctx):
+    """Table IV: w/o CC, w/o Lap, w/o CPL and the full method, end to end."""
+    _success_table(ctx, ABLATION_METHODS, "table_ablation", "Ablations, end-to-end execution")
+
+
+def table_hoi(ctx):
+    """Table II: the imported estimate (`init`), w/o CC and C2Dex against the ground truth."""
+    per_seq: dict[str, list[dict[str, float]]] = {}
+    seqs: set[str] = set()
+    generators: set[str] = set()
+    names = {"full": "c2dex", "wo_cc": "wo_cc"}
+    for label, art in sorted(ctx.input("hoi_eval").items()):
+        variant, seq = label.split("/", 1)
+        if variant not in names:
+            continue
+        t = art.table()
+        seqs.add(seq)
+        generators.update(str(g) for g in t.get("generator", ["unknown"]))
+        per_seq.setdefault(names[variant], []).append({k: float(t[k][0]) for k in HOI_COLUMNS})
+    init_seen: set[str] = set()
+    for label, art in sorted(ctx.input("init_eval").items()):
+        seq = label.split("/", 1)[1]
+        if seq in init_seen:  # shared by the variants: one row per sequence
+            continue
+        init_seen.add(seq)
+        t = art.table()
+        i = list(t["stage"]).index("init")
+        row = {k: float(t[k][i]) if k in t else float("nan") for k in HOI_COLUMNS}
+        per_seq.setdefault("init", []).append(row)
+    missing = [m for m in HOI_METHODS if m not in per_seq]
+    if missing:
+        raise ValueError(f"table_hoi: no evaluated sequences for {', '.join(missing)} (run its variants)")
+    rows = method_means(per_seq, HOI_COLUMNS, order=HOI_METHODS)
+    caption = _caption(ctx, "HOI reconstruction against the ground truth", seqs, generators) + (
+        " SD: simulation displacement; CD/F@5 of the object mesh; contact F1 of the hand's contacts "
+        "with the true object (docs/metrics.md). The imported estimate has no contact targets: its F1 "
+        "is that of the imported hand's own contacts.")
+    _write(ctx, "table_hoi", ["method", "n_seq", *HOI_COLUMNS], HOI_MD, HOI_TEX, rows, rows, caption, 2)
+
+
+__all__ = ["table_ablation", "table_e2e", "table_hoi"]
