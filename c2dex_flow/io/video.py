@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import hashlib
 import struct
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -142,23 +143,42 @@ def read_video(path: Path | str, check_truncation: bool = True) -> tuple[VideoIn
 
 def write_video(path: Path | str, frames: np.ndarray, fps: float) -> Path:
     """Write (T, H, W, 3) BGR uint8 frames as an MPEG-4 mp4 that OpenCV decodes."""
-    import cv2
-
     path = Path(path)
     frames = np.asarray(frames)
     if frames.ndim != 4 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
         raise ValueError(f"{path}: frames must be (T, H, W, 3) uint8, got {frames.shape} {frames.dtype}")
-    path.parent.mkdir(parents=True, exist_ok=True)
     height, width = frames.shape[1:3]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (width, height))
-    if not writer.isOpened():
-        raise FormatError(path, "OpenCV cannot open an mp4 writer")
-    try:
+    with open_video_writer(path, fps, (width, height)) as write:
         for frame in frames:
-            writer.write(np.ascontiguousarray(frame))
+            write(frame)
+    return path
+
+
+@contextmanager
+def open_video_writer(path: Path | str, fps: float, size: tuple[int, int],
+                      fourcc: str = "mp4v") -> Iterator[Callable[[np.ndarray], None]]:
+    """A frame-at-a-time writer: yields `write(frame)` for (H, W, 3) BGR uint8 frames of
+    `size` (width, height); `fourcc` mp4v (MPEG-4, an .mp4) or VP80 (VP8, a .webm browsers play)."""
+    import cv2
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    width, height = int(size[0]), int(size[1])
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), float(fps), (width, height))
+    if not writer.isOpened():
+        raise FormatError(path, f"OpenCV cannot open a {fourcc} writer")
+
+    def write(frame: np.ndarray) -> None:
+        frame = np.asarray(frame)
+        if frame.shape != (height, width, 3) or frame.dtype != np.uint8:
+            raise ValueError(f"{path}: frame must be ({height}, {width}, 3) uint8, "
+                             f"got {frame.shape} {frame.dtype}")
+        writer.write(np.ascontiguousarray(frame))
+
+    try:
+        yield write
     finally:
         writer.release()
-    return path
 
 
 def frame_digest(frame: np.ndarray) -> str:

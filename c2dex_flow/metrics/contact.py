@@ -19,10 +19,16 @@ def to_object_frame(vertices: np.ndarray, object_poses: np.ndarray) -> np.ndarra
     return np.einsum("tji,tvj->tvi", R, vertices - t[:, None])
 
 
+def penetration_depth(sdf: np.ndarray) -> np.ndarray:
+    """(T,) penetration depth of each frame from (T, V) signed distances (positive outside):
+    max over vertices of max(0, −φ)."""
+    return np.maximum(0.0, -np.asarray(sdf)).max(axis=1) if np.size(sdf) else np.zeros(0)
+
+
 def penetration(sdf: np.ndarray, threshold: float = 0.005) -> tuple[float, float]:
     """(max depth over frames, share of frames deeper than `threshold`) from (T, V) signed
-    distances (positive outside). Depth of a frame = max over vertices of max(0, −φ)."""
-    depth = np.maximum(0.0, -np.asarray(sdf)).max(axis=1) if np.size(sdf) else np.zeros(0)
+    distances (positive outside); the depth of a frame is `penetration_depth`."""
+    depth = penetration_depth(sdf)
     if depth.size == 0:
         return 0.0, 0.0
     return float(depth.max()), float((depth > threshold).mean())

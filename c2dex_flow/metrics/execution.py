@@ -31,6 +31,14 @@ class ExecutionMetrics:
     valid: bool
 
 
+def execution_errors(rot: np.ndarray, transl: np.ndarray, rot_gt: np.ndarray, transl_gt: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame, (‖t_sim − t_gt‖ (T,) m, geodesic angle (T,) rad): the terms the ATEs average
+    (NaN where the execution diverged)."""
+    return (translation_error(np.asarray(transl, np.float64), np.asarray(transl_gt, np.float64)),
+            rotation_angle(np.asarray(rot, np.float64), np.asarray(rot_gt, np.float64)))
+
+
 def execution_metrics(rot: np.ndarray, transl: np.ndarray, rot_gt: np.ndarray, transl_gt: np.ndarray,
                       complete: bool = True) -> ExecutionMetrics:
     """Metrics of an executed object trajectory (T, 3, 3), (T, 3) against the truth; `complete`
@@ -43,7 +51,7 @@ def execution_metrics(rot: np.ndarray, transl: np.ndarray, rot_gt: np.ndarray, t
     valid = bool(complete and np.isfinite(rot).all() and np.isfinite(transl).all())
     if not valid:
         return ExecutionMetrics(float("nan"), float("nan"), False, False, False)
-    pos = float(translation_error(transl, transl_gt).mean())
-    ang = float(rotation_angle(rot, rot_gt).mean())
+    pos_t, ang_t = execution_errors(rot, transl, rot_gt, transl_gt)
+    pos, ang = float(pos_t.mean()), float(ang_t.mean())
     return ExecutionMetrics(pos, ang, pos <= RELAXED[0] and ang <= RELAXED[1],
                             pos <= STRICT[0] and ang <= STRICT[1], True)

@@ -74,23 +74,36 @@ def _finger_spheres(hand: RobotHand) -> list[np.ndarray]:
     return out
 
 
+def sphere_sdf(hand: RobotHand, q: np.ndarray, wrist_rot: np.ndarray, wrist_transl: np.ndarray,
+               model: ObjectModel, object_poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centres (T, S, 3) world, radii (S,), φ(centre) (T, S)) of the robot's collision spheres
+    for actuated joints `q` (T, n) and the hand base → world pose, against `model` at
+    `object_poses` (T, 4, 4)."""
+    dt = torch.float64
+    with torch.no_grad():
+        rot = torch.as_tensor(np.asarray(wrist_rot), dtype=dt)
+        transl = torch.as_tensor(np.asarray(wrist_transl), dtype=dt)
+        spheres = hand.collision_spheres(torch.as_tensor(np.asarray(q), dtype=hand.limits.dtype))
+        centres = spheres.centres.to(dt) @ rot.transpose(-1, -2) + transl[:, None]
+        P = torch.as_tensor(object_poses, dtype=dt)
+        local = (centres - P[:, None, :3, 3]) @ P[:, :3, :3]
+        sdf = model.sdf(local.float()).double().numpy()
+    return centres.numpy(), spheres.radii.to(dt).numpy(), sdf
+
+
+def sphere_penetration_depth(radii: np.ndarray, sdf: np.ndarray) -> np.ndarray:
+    """(T,) per frame, the deepest robot sphere: max over spheres of max(0, rₛ − φ(centreₛ))."""
+    if not np.size(sdf):
+        return np.zeros(len(sdf))
+    return np.maximum(np.asarray(radii)[None] - sdf, 0.0).max(axis=1)
+
+
 def retarget_metrics(hand: RobotHand, traj: RobotTrajectory, model: ObjectModel,
                      object_poses: np.ndarray, gt_mask: np.ndarray, gt_point: np.ndarray,
                      gt_normal: np.ndarray, touch: float = TOUCH) -> RetargetMetrics:
     """The metrics of one sequence (see the module docstring); all inputs in the world frame."""
-    dt = torch.float64
-    with torch.no_grad():
-        q = torch.as_tensor(traj.q, dtype=hand.limits.dtype)
-        rot = torch.as_tensor(traj.wrist_rot, dtype=dt)
-        transl = torch.as_tensor(traj.wrist_transl, dtype=dt)
-        spheres = hand.collision_spheres(q)
-        centres = spheres.centres.to(dt) @ rot.transpose(-1, -2) + transl[:, None]
-        radii = spheres.radii.to(dt).numpy()
-        P = torch.as_tensor(object_poses, dtype=dt)
-        local = (centres - P[:, None, :3, 3]) @ P[:, :3, :3]
-        sdf = model.sdf(local.float()).double().numpy()
-    centres = centres.numpy()
-    pen = float(np.maximum(radii[None] - sdf, 0.0).max()) if sdf.size else 0.0
+    centres, radii, sdf = sphere_sdf(hand, traj.q, traj.wrist_rot, traj.wrist_transl, model, object_poses)
+    pen = float(sphere_penetration_depth(radii, sdf).max()) if sdf.size else 0.0
     per_finger = _finger_spheres(hand)
     have = np.array([len(s) > 0 for s in per_finger])
     takes = gt_mask & have[None]

@@ -1,0 +1,92 @@
+"""Per-frame quantities a report plots, each from its metric's one definition in `metrics/`.
+
+- object error over time: `metrics.execution.execution_errors` (the terms ATE-position and
+  ATE-rotation average) of each executed object trajectory against the true one;
+- penetration over time: the human hand's `metrics.contact.penetration_depth` and the robot
+  hand's `metrics.retarget.sphere_penetration_depth` (the per-frame terms of pen_max_mm and
+  D_pen^max), against the true object at its true poses — or, without ground truth, against
+  the estimated object (then labelled so);
+- contact frequency: the share of frames in which an object vertex lies within `radius` of a
+  contact target (the heat map).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from scipy.spatial import cKDTree
+
+from c2dex_flow.geometry import ObjectModel
+from c2dex_flow.metrics.contact import penetration_depth, to_object_frame
+from c2dex_flow.metrics.execution import execution_errors
+from c2dex_flow.metrics.retarget import sphere_penetration_depth, sphere_sdf
+
+
+@dataclass
+class Curve:
+    label: str
+    values: np.ndarray          # (T,) NaN where undefined
+
+
+@dataclass
+class ErrorCurves:
+    position_m: list[Curve] = field(default_factory=list)
+    rotation_rad: list[Curve] = field(default_factory=list)
+    penetration_m: list[Curve] = field(default_factory=list)
+    reference: str = "truth"    # what penetration is measured against: "truth" | "estimate"
+
+    def summary(self) -> dict[str, float]:
+        """Means (position, rotation: the ATEs) and maxima (penetration) per curve."""
+        out: dict[str, float] = {}
+        for name, curves, how in (("pos_err_m", self.position_m, np.nanmean),
+                                  ("rot_err_rad", self.rotation_rad, np.nanmean),
+                                  ("pen_max_m", self.penetration_m, np.nanmax)):
+            for c in curves:
+                finite = c.values[np.isfinite(c.values)]
+                out[f"{name}.{c.label}"] = float(how(finite)) if len(finite) else float("nan")
+        return out
+
+
+def object_errors(executed: dict[str, np.ndarray], truth: np.ndarray) -> tuple[list[Curve], list[Curve]]:
+    """(position curves, rotation curves) of executed object poses {label: (T, 4, 4)} against
+    the true poses (T, 4, 4)."""
+    pos, rot = [], []
+    for label, P in executed.items():
+        e_pos, e_rot = execution_errors(P[:, :3, :3], P[:, :3, 3], truth[:, :3, :3], truth[:, :3, 3])
+        pos.append(Curve(label, e_pos))
+        rot.append(Curve(label, e_rot))
+    return pos, rot
+
+
+def hand_penetration(model: ObjectModel, object_poses: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """(T,) penetration depth of hand vertices (T, V, 3) into `model` at `object_poses`."""
+    local = to_object_frame(np.asarray(vertices, np.float64), object_poses)
+    with torch.no_grad():
+        sdf = model.sdf(torch.as_tensor(local.reshape(-1, 3), dtype=torch.float32)).numpy()
+    return penetration_depth(sdf.astype(np.float64).reshape(local.shape[:2]))
+
+
+def robot_penetration(hand, q: np.ndarray, wrist_rot: np.ndarray, wrist_transl: np.ndarray,
+                      model: ObjectModel, object_poses: np.ndarray) -> np.ndarray:
+    """(T,) depth of the robot's deepest collision sphere in `model` at `object_poses`."""
+    _, radii, sdf = sphere_sdf(hand, q, wrist_rot, wrist_transl, model, object_poses)
+    return sphere_penetration_depth(radii, sdf)
+
+
+def contact_frequency(vertices: np.ndarray, points: np.ndarray, frames: np.ndarray, n_frames: int,
+                      radius: float = 0.01) -> np.ndarray:
+    """(V,) share of the `n_frames` frames in which each object vertex (object frame) lies
+    within `radius` of a contact target `points` (K, 3) (object frame) of that frame."""
+    vertices = np.asarray(vertices, np.float64)
+    hits = np.zeros(len(vertices))
+    if not len(points) or n_frames <= 0:
+        return hits
+    tree = cKDTree(vertices)
+    frames = np.asarray(frames)
+    for t in np.unique(frames):
+        near = tree.query_ball_point(np.asarray(points)[frames == t], radius)
+        touched = np.unique(np.concatenate([np.asarray(n, np.int64) for n in near]))
+        hits[touched] += 1
+    return hits / n_frames

@@ -1,0 +1,81 @@
+"""Report pictures (matplotlib, Agg): the contact heat map on the object and the error curves."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .curves import Curve, ErrorCurves
+
+VIEWS = ((20, -60), (20, 30), (80, -90))   # (elevation, azimuth) in degrees
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def contact_heatmap(path: Path | str, vertices: np.ndarray, frequency: np.ndarray, title: str,
+                    dpi: int = 100) -> Path:
+    """Object vertices (object frame) coloured by contact frequency, from three views."""
+    plt = _pyplot()
+    v = np.asarray(vertices, np.float64) * 100.0  # cm
+    order = np.argsort(frequency)  # hot vertices drawn last (on top)
+    fig = plt.figure(figsize=(12, 4.4), dpi=dpi)
+    vmax = max(float(np.max(frequency)) if len(frequency) else 0.0, 1e-6)
+    span = (v.max(0) - v.min(0)).max() / 2 if len(v) else 1.0
+    mid = (v.max(0) + v.min(0)) / 2 if len(v) else np.zeros(3)
+    sc = None
+    for k, (elev, azim) in enumerate(VIEWS):
+        ax = fig.add_subplot(1, len(VIEWS), k + 1, projection="3d")
+        sc = ax.scatter(v[order, 0], v[order, 1], v[order, 2], c=frequency[order], cmap="inferno",
+                        vmin=0.0, vmax=vmax, s=4, linewidths=0)
+        ax.view_init(elev=elev, azim=azim)
+        for setter, m in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), mid, strict=True):
+            setter(m - span, m + span)
+        ax.set_box_aspect((1, 1, 1))
+        ax.set_xlabel("x (cm)")
+        ax.set_ylabel("y (cm)")
+        ax.set_zlabel("z (cm)")
+        ax.tick_params(labelsize=7)
+    fig.suptitle(title)
+    if sc is not None:
+        fig.colorbar(sc, ax=fig.axes, shrink=0.7, label="share of frames in contact")
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+def _panel(ax, curves: list[Curve], scale: float, ylabel: str, empty: str) -> None:
+    for c in curves:
+        ax.plot(np.arange(len(c.values)), scale * c.values, label=c.label, lw=1.5)
+    if curves:
+        ax.legend(fontsize=8, loc="upper left")
+    else:
+        ax.text(0.5, 0.5, empty, ha="center", va="center", transform=ax.transAxes, color="0.4")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+
+
+def error_plots(path: Path | str, curves: ErrorCurves, title: str, dpi: int = 100) -> Path:
+    """Object position and rotation error of each executed trajectory, and hand penetration,
+    over frames (three stacked panels)."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), dpi=dpi, sharex=True)
+    _panel(axes[0], curves.position_m, 100.0, "object position error (cm)",
+           "no executed trajectory with ground truth")
+    _panel(axes[1], curves.rotation_rad, np.degrees(1.0), "object rotation error (deg)",
+           "no executed trajectory with ground truth")
+    ref = "true object" if curves.reference == "truth" else "estimated object (no ground truth)"
+    _panel(axes[2], curves.penetration_m, 1000.0, f"penetration into the {ref} (mm)", "nothing to measure")
+    axes[2].set_xlabel("frame")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
