@@ -99,6 +99,11 @@ params:
     dex: {scaling: null, low_pass_alpha: null}     # dex-retargeting (vector = AnyTeleop, DexPilot)
     geort: {fk_steps: 1000, ik_steps: 500}         # GeoRT-style, trained per sequence (docs/retarget.md)
 
+  # --- sequence reports (issue 11; tasks/report.py, docs/report.md) ---------------------------
+  report:
+    contact_radius: 0.01   # m: an object vertex this close to a frame's contact target is in contact (heat map)
+    images: true           # log the input frames in the rerun recording
+
 variants:
   full: {}
   wo_cc: {contacts.stabilize: false}
@@ -239,6 +244,19 @@ tasks:
     inputs: [replay, rl_refine]
     export: {rl_success.csv: "results/{dataset}/rl_success.csv"}
 
+  # --- sequence reports (issue 11): `c2dex report --seq S`, `make report` (docs/report.md) ---
+  report:
+    fn: tasks/report.py:report
+    inputs: [frames, hoi_solve, stable_contacts, retarget_solve, ground_truth, replay, rl_refine]
+    optional: [ground_truth, replay, rl_refine]     # own videos: no truth, so no simulation
+    params: [hand.mano_dir, report]
+    export: {overlay.mp4: "results/{dataset}/report/{seq}_{variant}/overlay.mp4",
+             overlay.webm: "results/{dataset}/report/{seq}_{variant}/overlay.webm",
+             contacts.png: "results/{dataset}/report/{seq}_{variant}/contacts.png",
+             errors.png: "results/{dataset}/report/{seq}_{variant}/errors.png",
+             scene.rrd: "results/{dataset}/report/{seq}_{variant}/scene.rrd",
+             summary.json: "results/{dataset}/report/{seq}_{variant}/summary.json"}
+
 targets:
   import: [frames, perception, ground_truth]   # a target may not share a task's name
   retarget: [retarget_solve]
@@ -251,6 +269,7 @@ targets:
   sim-replay: [replay]
   rl: [rl_refine]
   rl-eval: [rl_eval]
+  reports: [report]        # every sequence's report; `c2dex report` adds index.html (docs/report.md)
 
 # allowed values, checked at load for params, --set and every variant (docs/engine.md)
 checks:
@@ -264,3 +283,4 @@ checks:
   sim:
     env: {num_envs: {min: 1}, threads: {min: 1}, min_steps: {min: 0}, max_episode_length: {min: 1}}
     ppo: {iterations: {min: 1}, steps_per_env: {min: 1}, mini_batches: {min: 1}, epochs: {min: 1}}
+  report: {contact_radius: {above: 0}}

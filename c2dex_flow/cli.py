@@ -78,6 +78,17 @@ def build_parser() -> argparse.ArgumentParser:
     verify.add_argument("-j", "--jobs", type=_positive_int, default=None)
     verify.add_argument("--no-run", action="store_true", help="only check and remove, do not recompute")
 
+    report = sub.add_parser("report", help="sequence reports (overlay video, contact heat map, error "
+                                           "curves, rerun recording) and results/<dataset>/index.html")
+    _common(report)
+    _seq_option(report)
+    report.add_argument("-j", "--jobs", type=_positive_int, default=None,
+                        help="worker processes (default: cores)")
+    report.add_argument("--executor", choices=["inline", "local", "ray"], default="local")
+    report.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None)
+    report.add_argument("--traceback", action="store_true", help="print failures' tracebacks")
+    report.add_argument("--no-index", action="store_true", help="do not (re)write index.html")
+
     gc = sub.add_parser("gc", help="delete artifacts the pipeline no longer reaches")
     _common(gc, variants=False)
     gc.add_argument("--keep", type=int, default=50, help="also keep the N newest others")
@@ -169,6 +180,40 @@ def cmd_run(args) -> int:
             if args.traceback and o.traceback:
                 print(o.traceback)
     return 0 if report.ok else 1
+
+
+REPORT_TASK = "report"
+
+
+def cmd_report(args) -> int:
+    """`c2dex run report` (restricted by --seq), the report folders, then index.html over every
+    sequence report on disk (docs/report.md)."""
+    from .report.html import load_entry, write_index
+
+    args.names, args.ray_address = [REPORT_TASK], None
+    rc = cmd_run(args)
+    session = _session(args)
+    pipeline = session.pipeline
+    dataset = pipeline.dataset(args.dataset).name
+    spec = pipeline.tasks.get(REPORT_TASK)
+    if spec is None or not spec.exports:
+        raise PipelineError(f"{pipeline.path}: no '{REPORT_TASK}' task with exports")
+    template = spec.exports[0][1]
+
+    def folder(seq: str, variant: str):
+        return pipeline.export_target(template, dataset=dataset, variant=variant, seq=seq,
+                                      task=REPORT_TASK).parent
+
+    for seq in args.seq or session.sequences(dataset):
+        for variant in _variants(session, args):
+            if folder(seq, variant).is_dir():
+                print(folder(seq, variant))
+    if not args.no_index:
+        entries = [load_entry(seq, v, folder(seq, v)) for seq in session.sequences(dataset)
+                   for v in pipeline.variants if folder(seq, v).is_dir()]
+        print(write_index(pipeline.results_dir / dataset, dataset, entries))
+    session.close()
+    return rc
 
 
 def cmd_verify(args) -> int:
@@ -277,7 +322,7 @@ def cmd_gc(args) -> int:
 
 
 COMMANDS = {"run": cmd_run, "status": cmd_status, "verify": cmd_verify, "explain": cmd_explain,
-            "show": cmd_show, "gc": cmd_gc, "synth": cmd_synth}
+            "show": cmd_show, "gc": cmd_gc, "synth": cmd_synth, "report": cmd_report}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -81,9 +81,9 @@ def sphere_sdf(hand: RobotHand, q: np.ndarray, wrist_rot: np.ndarray, wrist_tran
     `object_poses` (T, 4, 4)."""
     dt = torch.float64
     with torch.no_grad():
-        rot = torch.as_tensor(np.asarray(wrist_rot), dtype=dt)
-        transl = torch.as_tensor(np.asarray(wrist_transl), dtype=dt)
-        spheres = hand.collision_spheres(torch.as_tensor(np.asarray(q), dtype=hand.limits.dtype))
+        rot = torch.tensor(np.asarray(wrist_rot), dtype=dt)
+        transl = torch.tensor(np.asarray(wrist_transl), dtype=dt)
+        spheres = hand.collision_spheres(torch.tensor(np.asarray(q), dtype=hand.limits.dtype))
         centres = spheres.centres.to(dt) @ rot.transpose(-1, -2) + transl[:, None]
         P = torch.as_tensor(object_poses, dtype=dt)
         local = (centres - P[:, None, :3, 3]) @ P[:, :3, :3]

@@ -87,7 +87,8 @@ def table_section(folder: Path, stem: str) -> str | None:
         if parsed is not None:
             caption, header, rows = parsed
             cap = f"<p class='caption'>{html.escape(caption)}</p>" if caption else ""
-            return f"{cap}{_table_html(header, rows)}<p class='src'><a href='{quote(md.name)}'>{md.name}</a></p>"
+            link = f"<p class='src'><a href='{quote(md.name)}'>{md.name}</a></p>"
+            return f"{cap}{_table_html(header, rows)}{link}"
     if csv_path.is_file():
         with csv_path.open(newline="") as f:
             rows = list(csv.reader(f))

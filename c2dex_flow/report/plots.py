@@ -72,7 +72,8 @@ def error_plots(path: Path | str, curves: ErrorCurves, title: str, dpi: int = 10
     _panel(axes[1], curves.rotation_rad, np.degrees(1.0), "object rotation error (deg)",
            "no executed trajectory with ground truth")
     ref = "true object" if curves.reference == "truth" else "estimated object (no ground truth)"
-    _panel(axes[2], curves.penetration_m, 1000.0, f"penetration into the {ref} (mm)", "nothing to measure")
+    _panel(axes[2], curves.penetration_m, 1000.0, "penetration (mm)", "nothing to measure")
+    axes[2].set_title(f"penetration into the {ref}", fontsize=9)
     axes[2].set_xlabel("frame")
     fig.suptitle(title)
     fig.tight_layout()

@@ -65,8 +65,8 @@ def write_recording(path: Path | str, scene: ReportScene, curves: ErrorCurves | 
         all_hand = np.ones(21, bool)
         for t in range(scene.n_frames):
             rec.set_time(TIMELINE, sequence=t)
-            cam_to_world = np.linalg.inv(scene.camera.world_to_cam[t])
-            rec.log("world/camera", rr.Transform3D(translation=cam_to_world[:3, 3], mat3x3=cam_to_world[:3, :3]))
+            c2w = np.linalg.inv(scene.camera.world_to_cam[t])
+            rec.log("world/camera", rr.Transform3D(translation=c2w[:3, 3], mat3x3=c2w[:3, :3]))
             if frames is not None:
                 data = next(frames, None)
                 if data is not None:
@@ -112,8 +112,9 @@ def _log_static(rr, rec, scene: ReportScene) -> None:
     rec.log("world/object/mesh", rr.Mesh3D(vertex_positions=np.asarray(mesh.vertices, np.float32),
                                            triangle_indices=np.asarray(mesh.faces, np.uint32),
                                            albedo_factor=RGB["object"]), static=True)
-    rec.log("world/human_hand", rr.Mesh3D.from_fields(triangle_indices=np.asarray(scene.hand_faces, np.uint32),
-                                                      albedo_factor=RGB["hand"]), static=True)
+    faces = np.asarray(scene.hand_faces, np.uint32)
+    rec.log("world/human_hand", rr.Mesh3D.from_fields(triangle_indices=faces, albedo_factor=RGB["hand"]),
+            static=True)
     paths = {}
     if scene.truth_poses is not None:
         paths["truth"] = scene.truth_poses[:, :3, 3]
@@ -126,8 +127,9 @@ def _log_static(rr, rec, scene: ReportScene) -> None:
     paths["estimate"] = scene.object_poses[:, :3, 3]
     for label, points in paths.items():
         finite = points[np.isfinite(points).all(1)]
-        color = RGB["truth"] if label == "truth" else RGB["object"] if label == "estimate" else RGB["executed"]
-        rec.log(f"world/trajectory/{label}", rr.LineStrips3D([finite], colors=color, radii=0.001), static=True)
+        color = {"truth": RGB["truth"], "estimate": RGB["object"]}.get(label, RGB["executed"])
+        rec.log(f"world/trajectory/{label}", rr.LineStrips3D([finite], colors=color, radii=0.001),
+                static=True)
 
 
 def _log_scalars(rr, rec, curves: ErrorCurves, t: int) -> None:

@@ -1,0 +1,131 @@
+"""The per-sequence report (issue 11, docs/report.md): overlay video, contact heat map, error
+curves, a rerun recording and a summary. Thin: `c2dex_flow.report` draws and writes.
+
+The robot hand shown is the executed one (`rl_refine`, else `replay`) when a simulation ran,
+else the retargeted trajectory. Ground truth, replay and refinement are optional inputs: an
+own video (no ground truth, hence no simulation) still gets its overlay, heat map, recording
+and penetration curves (against the estimated object).
+"""
+
+import logging
+
+import cv2
+import numpy as np
+
+from c2dex_flow.geometry import ObjectModel
+from c2dex_flow.hand import load_track_hand
+from c2dex_flow.hand.trajectory import trajectory_keypoints, trajectory_vertices
+from c2dex_flow.io.executed import read_executed
+from c2dex_flow.io.hoi import read_hoi
+from c2dex_flow.io.robot_traj import read_robot_traj
+from c2dex_flow.report.curves import (
+    Curve,
+    ErrorCurves,
+    contact_frequency,
+    hand_penetration,
+    object_errors,
+    robot_penetration,
+)
+from c2dex_flow.report.overlay import write_overlay
+from c2dex_flow.report.plots import contact_heatmap, error_plots
+from c2dex_flow.report.rrd import RecordingConfig, write_recording
+from c2dex_flow.report.scene import ReportScene, actuated_from, poses, robot_track
+from c2dex_flow.robot import load_robot_hand
+
+log = logging.getLogger("c2dex_flow.tasks.report")
+STAGES = (("rl_refine", "rl"), ("replay", "replay"))   # preferred executed trajectory first
+
+
+def _executed(ctx):
+    """{label: Executed} of the simulation stages that ran, best first, and their metrics rows."""
+    out, metrics = {}, {}
+    for name, label in STAGES:
+        art = ctx.input(name)
+        if art is not None:
+            out[label] = read_executed(art)
+            t = art.table("metrics")
+            metrics[label] = {k: float(t[k][0]) for k in ("ate_pos_m", "ate_rot_rad", "success_relaxed",
+                                                          "success_strict")}
+    return out, metrics
+
+
+def _frames(art) -> list[str]:
+    names = sorted(n for n in art.files() if n.startswith("frames/"))
+    if not names:
+        raise ValueError("the frames artifact has no frames/ images")
+    return names
+
+
+def report(ctx):
+    solved = read_hoi(ctx.input("hoi_solve"))
+    gt_art = ctx.input("ground_truth")
+    truth = read_hoi(gt_art) if gt_art is not None else None
+    traj = read_robot_traj(ctx.input("retarget_solve"))
+    targets = ctx.input("stable_contacts").table("targets")
+    executed, metrics = _executed(ctx)
+    frames_art = ctx.input("frames")
+    names = _frames(frames_art)
+    T = solved.n_frames
+    if len(names) != T:
+        raise ValueError(f"{ctx.seq}: {len(names)} frames, the HOI track has {T}")
+
+    hand = load_track_hand(solved.hand.backend, solved.hand.side, ctx.params["hand.mano_dir"], ctx.root)
+    robot = load_robot_hand(traj.hand, side=traj.side)
+    if executed:
+        label, ex = next(iter(executed.items()))
+        robot_view = robot_track(robot, actuated_from(ex.joint_names, ex.q, robot.joint_names),
+                                 ex.wrist_rot, ex.wrist_transl, label)
+    else:
+        robot_view = robot_track(robot, traj.q, traj.wrist_rot, traj.wrist_transl, "retargeted")
+    exec_label = next(iter(executed), "")
+    exec_poses = poses(executed[exec_label].obj_rot, executed[exec_label].obj_transl) if executed else None
+    scene = ReportScene(
+        seq=ctx.seq, variant=ctx.variant, fps=solved.fps, camera=solved.camera,
+        object_mesh=solved.object.mesh, object_poses=solved.object.poses,
+        hand_vertices=np.asarray(trajectory_vertices(hand, solved.hand), np.float64),
+        hand_faces=hand.faces.numpy(), hand_keypoints=np.asarray(trajectory_keypoints(hand, solved.hand)),
+        robot=robot_view, contact_frame=np.asarray(targets["frame"], np.int64),
+        contact_point=np.asarray(targets["target"], np.float64).reshape(-1, 3),
+        executed_poses=exec_poses, executed_label=exec_label,
+        truth_poses=truth.object.poses if truth is not None else None,
+        truth_mesh=truth.object.mesh if truth is not None else None)
+
+    # error curves: object error of each executed trajectory; penetration of both hands
+    curves = ErrorCurves(reference="truth" if truth is not None else "estimate")
+    if truth is not None:
+        curves.position_m, curves.rotation_rad = object_errors(
+            {k: poses(e.obj_rot, e.obj_transl) for k, e in executed.items()}, truth.object.poses)
+    ref_mesh, ref_poses = (truth.object.mesh, truth.object.poses) if truth is not None else \
+        (solved.object.mesh, solved.object.poses)
+    model = ObjectModel.from_trimesh(ref_mesh, name="truth" if truth is not None else solved.object.name)
+    curves.penetration_m = [
+        Curve("human hand (HOI solve)", hand_penetration(model, ref_poses, scene.hand_vertices)),
+        Curve("robot hand (retargeted)", robot_penetration(robot, traj.q, traj.wrist_rot, traj.wrist_transl,
+                                                           model, ref_poses))]
+
+    cfg = ctx.params["report"]
+    title = f"{ctx.seq} [{ctx.variant}]"
+    videos = {"mp4v": ctx.out.path("overlay.mp4"), "VP80": ctx.out.path("overlay.webm")}  # webm: browsers
+    images = (cv2.imread(str(frames_art.file(n)), cv2.IMREAD_COLOR) for n in names)
+    n = write_overlay(videos, images, scene)
+    freq = contact_frequency(solved.object.mesh.vertices, scene.contacts_canonical(), scene.contact_frame, T,
+                             cfg["contact_radius"])
+    contact_heatmap(ctx.out.path("contacts.png"), solved.object.mesh.vertices, freq,
+                    f"{title}: contact frequency (radius {1000 * cfg['contact_radius']:.0f} mm)")
+    error_plots(ctx.out.path("errors.png"), curves, title)
+    write_recording(ctx.out.path("scene.rrd"), scene, curves,
+                    (frames_art.file(nm).read_bytes() for nm in names), RecordingConfig(images=cfg["images"]))
+    summary = {"seq": ctx.seq, "variant": ctx.variant, "frames": n, "robot": robot_view.label,
+               "method": traj.method, "contact_targets": int(len(scene.contact_frame)),
+               "contact_frames": int(len(np.unique(scene.contact_frame))),
+               "max_contact_frequency": float(freq.max()) if len(freq) else 0.0,
+               "penetration_reference": curves.reference,
+               **{f"{k}.{stage}": v for stage, row in metrics.items() for k, v in row.items()},
+               **{k: v for k, v in curves.summary().items() if k.startswith("pen_max_m")},
+               "executed_status": {k: e.status for k, e in executed.items()}}
+    ctx.out.write_json("summary.json", summary)
+    ctx.out.info.update({"frames": n, "robot": robot_view.label, "penetration_reference": curves.reference})
+    log.info("%s: report of %d frames (robot: %s)", ctx.seq, n, robot_view.label)
+
+
+__all__ = ["report"]
