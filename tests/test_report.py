@@ -1,0 +1,183 @@
+"""Sequence reports (issue 11, docs/report.md).
+
+Fast: the library on a hand-made scene (a box object, a box "hand", a robot hand posed by FK):
+the overlay video decodes with OpenCV with the scene's frame count and size, the pictures load,
+the rerun recording reads back with the SDK's reader (entities and frames), and index.html
+embeds tables and links only files that exist.
+
+End to end: `c2dex report --seq` on one short SynthHOI sequence of the real pipeline.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+from urllib.parse import unquote
+
+import cv2
+import numpy as np
+import pytest
+import trimesh
+from conftest import c2dex_project
+
+from c2dex_flow.geometry import ObjectModel
+from c2dex_flow.geometry.camera import intrinsics_from_fov, look_at
+from c2dex_flow.io.hoi import CameraTrack
+from c2dex_flow.metrics.contact import penetration, penetration_depth
+from c2dex_flow.metrics.execution import execution_errors, execution_metrics
+from c2dex_flow.report.curves import Curve, ErrorCurves, contact_frequency, hand_penetration, object_errors
+from c2dex_flow.report.html import SequenceEntry, write_index
+from c2dex_flow.report.overlay import write_overlay
+from c2dex_flow.report.plots import contact_heatmap, error_plots
+from c2dex_flow.report.rrd import read_recording, write_recording
+from c2dex_flow.report.scene import ReportScene, robot_track
+from c2dex_flow.robot import load_robot_hand
+
+T, W, H = 6, 160, 120
+
+
+def _scene() -> ReportScene:
+    box = trimesh.creation.box((0.08, 0.08, 0.08))
+    obj = np.tile(np.eye(4), (T, 1, 1))
+    obj[:, 0, 3] = np.linspace(0.0, 0.03, T)
+    K = intrinsics_from_fov(W, H, 60.0)
+    cam = CameraTrack(K, np.tile(look_at(np.array([0.0, -0.6, 0.2]), np.zeros(3)), (T, 1, 1)), W, H)
+    hand_box = trimesh.creation.box((0.03, 0.03, 0.03))
+    hand = np.stack([np.asarray(hand_box.vertices) + [0.05, 0.0, 0.02 - 0.004 * t] for t in range(T)])
+    robot = load_robot_hand("inspire", side="right")
+    q = np.zeros((T, len(robot.joint_names)))
+    wrist = np.tile([-0.05, 0.0, 0.05], (T, 1))
+    rt = robot_track(robot, q, np.tile(np.eye(3), (T, 1, 1)), wrist, "retargeted")
+    kp = np.zeros((T, 21, 3)) + hand[:, :1]
+    frames = np.repeat(np.arange(T), 4)
+    points = np.asarray(box.vertices)[np.tile(np.arange(4), T)] + obj[frames, :3, 3]
+    executed = obj.copy()
+    executed[:, 2, 3] -= np.linspace(0, 0.02, T)
+    return ReportScene("s0", "full", 10.0, cam, box, obj, hand, np.asarray(hand_box.faces), kp, rt,
+                       frames, points, executed_poses=executed, executed_label="replay",
+                       truth_poses=obj, truth_mesh=box)
+
+
+def test_penetration_and_execution_terms_are_the_metrics_terms():
+    sdf = np.array([[0.01, -0.002, 0.003], [0.02, 0.01, 0.0], [-0.007, -0.001, 0.5]])
+    assert np.allclose(penetration_depth(sdf), [0.002, 0.0, 0.007])
+    assert penetration(sdf)[0] == pytest.approx(penetration_depth(sdf).max())
+    rng = np.random.default_rng(0)
+    rot = np.tile(np.eye(3), (5, 1, 1))
+    tr, gt = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
+    pos, ang = execution_errors(rot, tr, rot, gt)
+    assert execution_metrics(rot, tr, rot, gt).ate_pos_m == pytest.approx(pos.mean()) and not ang.any()
+
+
+def test_report_library_writes_video_pictures_and_recording(tmp_path):
+    scene = _scene()
+    frames = [np.full((H, W, 3), 40 * t, np.uint8) for t in range(T)]
+    paths = {"mp4v": tmp_path / "overlay.mp4", "VP80": tmp_path / "overlay.webm"}
+    assert write_overlay(paths, frames, scene) == T
+    for path in paths.values():
+        cap = cv2.VideoCapture(str(path))
+        assert cap.isOpened()
+        got = []
+        while True:
+            ok, image = cap.read()
+            if not ok:
+                break
+            got.append(image)
+        cap.release()
+        assert len(got) == T and got[0].shape == (H, W, 3)
+    with pytest.raises(ValueError, match="input frames"):
+        write_overlay({"mp4v": tmp_path / "short.mp4"}, frames[:-1], scene)
+
+    model = ObjectModel.from_trimesh(scene.object_mesh, name="box")
+    depth = hand_penetration(model, scene.object_poses, scene.hand_vertices)
+    assert depth.shape == (T,) and depth[-1] > depth[0] >= 0.0   # the box hand sinks into the object
+    pos, rot = object_errors({"replay": scene.executed_poses}, scene.truth_poses)
+    assert np.allclose(pos[0].values, np.linspace(0, 0.02, T)) and np.allclose(rot[0].values, 0, atol=1e-6)
+    curves = ErrorCurves(pos, rot, [Curve("human hand", depth)])
+    assert curves.summary()["pen_max_m.human hand"] == pytest.approx(depth.max())
+    freq = contact_frequency(scene.object_mesh.vertices, scene.contacts_canonical(), scene.contact_frame, T)
+    assert np.allclose(freq[:4], 1.0) and np.allclose(freq[4:], 0.0)
+    contact_heatmap(tmp_path / "contacts.png", scene.object_mesh.vertices, freq, "s0")
+    error_plots(tmp_path / "errors.png", curves, "s0")
+    for name in ("contacts.png", "errors.png"):
+        image = cv2.imread(str(tmp_path / name))
+        assert image is not None and image.shape[0] > 100
+
+    rrd = write_recording(tmp_path / "scene.rrd", scene, curves,
+                          [cv2.imencode(".jpg", f)[1].tobytes() for f in frames])
+    assert rrd.read_bytes()[:4] == b"RRF2"
+    entities = read_recording(rrd)
+    for entity in ("/world/human_hand", "/world/robot_hand/spheres", "/world/object", "/world/contacts",
+                   "/world/camera/image", "/world/executed_object", "/plots/pos_err_cm/replay"):
+        assert entities.get(entity) == set(range(T)), entity
+    for entity in ("/world/object/mesh", "/world/trajectory/truth", "/world/trajectory/replay"):
+        assert entity in entities
+
+
+def _links(page: str) -> list[str]:
+    return [unquote(m) for m in re.findall(r"(?:href|src)='([^'#]+)'", page)]
+
+
+def test_index_embeds_tables_and_links_existing_files(tmp_path):
+    results = tmp_path / "results" / "synth"
+    folder = results / "report" / "s0_full"
+    folder.mkdir(parents=True)
+    for name in ("overlay.mp4", "overlay.webm", "contacts.png", "errors.png", "scene.rrd"):
+        (folder / name).write_bytes(b"x")
+    (results / "table_retarget.md").write_text("Table III: retargeting.\n\n| method | n | E_prec |\n"
+                                               "|---|---:|---:|\n| c2dex | 3 | 1.25 |\n")
+    with (results / "rl_success.csv").open("w", newline="") as f:
+        csv.writer(f).writerows([["seq", "method", "stage"], ["s0", "c2dex", "rl"]])
+    index = write_index(results, "synth", [SequenceEntry("s0", "full", folder, {"ate_pos_m.rl": 0.05})])
+    page = index.read_text()
+    assert "<td>1.25</td>" in page and "Table III: retargeting." in page and "<td>rl</td>" in page
+    assert "not made yet (make table-hoi)" in page            # a table that does not exist yet
+    links = _links(page)
+    assert "report/s0_full/scene.rrd" in links and "report/s0_full/overlay.webm" in links
+    for link in links:
+        assert not link.startswith(("/", "http")) and (results / link).is_file(), link
+
+
+SHORT = ["--set", "hoi.iterations=20", "--set", "retarget.solve.iterations=30",
+         "--set", "retarget.init.iterations=20", "--set", "retarget.init.coarse_iterations=20",
+         "--set", "sim.ppo.iterations=2", "--set", "sim.ppo.steps_per_env=8",
+         "--set", "sim.env.num_envs=4", "--set", "sim.ppo.mini_batches=2"]
+FILES = ("overlay.mp4", "overlay.webm", "contacts.png", "errors.png", "scene.rrd", "summary.json")
+
+
+@pytest.mark.slow
+def test_c2dex_report_writes_every_file_for_one_sequence(tmp_path):
+    from c2dex_flow.synth.config import SynthConfig
+    from c2dex_flow.synth.generate import generate_sequence
+
+    generate_sequence(tmp_path / "synth", 0, SynthConfig(n=1, seed=5, min_frames=24, max_frames=24,
+                                                         objects=("005_tomato_soup_can",)))
+    project = c2dex_project(tmp_path, tmp_path / "synth")
+    project.c2dex("run", "rl-eval", "-j", "2", *SHORT, timeout=900)   # a table for the index page
+    run = project.c2dex("report", "--seq", "seq_0000", "-j", "2", *SHORT, timeout=900)
+    folder = tmp_path / "results/synth/report/seq_0000_full"
+    assert str(folder) in run.stdout.splitlines() and " 0 failed, 0 skipped" in run.stdout
+    for name in FILES:
+        assert (folder / name).is_file() and (folder / name).stat().st_size > 0, name
+    cap = cv2.VideoCapture(str(folder / "overlay.mp4"))
+    n = 0
+    while True:
+        ok, image = cap.read()
+        if not ok:
+            break
+        assert image.shape == (480, 640, 3)
+        n += 1
+    cap.release()
+    assert n == 24                                            # the sequence's frames
+    for name in ("contacts.png", "errors.png"):
+        assert cv2.imread(str(folder / name)) is not None
+    entities = read_recording(folder / "scene.rrd")
+    assert entities["/world/human_hand"] == set(range(24)) and entities["/world/robot_hand/spheres"]
+    assert "/world/trajectory/truth" in entities and "/world/trajectory/rl" in entities
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["robot"] == "rl" and summary["frames"] == 24 and "ate_pos_m.rl" in summary
+    page = (tmp_path / "results/synth/index.html").read_text()
+    assert "<td>seq_0000</td>" in page                        # rl_success.csv, embedded
+    for link in _links(page):
+        assert (tmp_path / "results/synth" / link).is_file(), link
