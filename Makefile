@@ -82,3 +82,9 @@ rl-eval: setup
 table-retarget: setup
 	$(C2DEX) run table-retarget --dataset $(DATASET) -j 2
 	@echo "results/$(DATASET)/table_retarget.{csv,md,tex}"
+# sequence reports (issue 11): per sequence an overlay video, contact heat map, error curves and a
+# rerun recording under results/$(DATASET)/report/, then results/$(DATASET)/index.html embedding the
+# tables found there (docs/report.md); `c2dex report --seq S` makes one sequence's
+.PHONY: report
+report: setup
+	MUJOCO_GL=egl $(C2DEX) report --dataset $(DATASET) -j 2

@@ -151,7 +151,7 @@ def test_c2dex_report_writes_every_file_for_one_sequence(tmp_path):
     from c2dex_flow.synth.config import SynthConfig
     from c2dex_flow.synth.generate import generate_sequence
 
-    generate_sequence(tmp_path / "synth", 0, SynthConfig(n=1, seed=5, min_frames=24, max_frames=24,
+    generate_sequence(tmp_path / "synth", 0, SynthConfig(n=1, seed=5, min_frames=30, max_frames=30,
                                                          objects=("005_tomato_soup_can",)))
     project = c2dex_project(tmp_path, tmp_path / "synth")
     project.c2dex("run", "rl-eval", "-j", "2", *SHORT, timeout=900)   # a table for the index page
@@ -169,14 +169,14 @@ def test_c2dex_report_writes_every_file_for_one_sequence(tmp_path):
         assert image.shape == (480, 640, 3)
         n += 1
     cap.release()
-    assert n == 24                                            # the sequence's frames
+    assert n == 30                                            # the sequence's frames
     for name in ("contacts.png", "errors.png"):
         assert cv2.imread(str(folder / name)) is not None
     entities = read_recording(folder / "scene.rrd")
-    assert entities["/world/human_hand"] == set(range(24)) and entities["/world/robot_hand/spheres"]
+    assert entities["/world/human_hand"] == set(range(30)) and entities["/world/robot_hand/spheres"]
     assert "/world/trajectory/truth" in entities and "/world/trajectory/rl" in entities
     summary = json.loads((folder / "summary.json").read_text())
-    assert summary["robot"] == "rl" and summary["frames"] == 24 and "ate_pos_m.rl" in summary
+    assert summary["robot"] == "rl" and summary["frames"] == 30 and "ate_pos_m.rl" in summary
     page = (tmp_path / "results/synth/index.html").read_text()
     assert "<td>seq_0000</td>" in page                        # rl_success.csv, embedded
     for link in _links(page):
