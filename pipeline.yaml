@@ -82,7 +82,7 @@ params:
     reg_pose_velocity: 50.0
     contact_scale: 2.0     # cm: > 0 makes L_contact robust (Geman–McClure; our option, hoi/solve.py)
 
-  report:
+  tables:
     profile: full          # full | quick: named in every table caption (make demo runs quick)
 
   # --- retargeting (issue 9; tasks/retarget.py) -------------------------------------------
@@ -102,6 +102,11 @@ params:
       use_contact: true    # false: "w/o CPL"
     dex: {scaling: null, low_pass_alpha: null}     # dex-retargeting (vector = AnyTeleop, DexPilot)
     geort: {fk_steps: 1000, ik_steps: 500}         # GeoRT-style, trained per sequence (docs/retarget.md)
+
+  # --- sequence reports (issue 11; tasks/report.py, docs/report.md) ---------------------------
+  report:
+    contact_radius: 0.01   # m: an object vertex this close to a frame's contact target is in contact (heat map)
+    images: true           # log the input frames in the rerun recording
 
 variants:
   full: {}
@@ -253,7 +258,7 @@ tasks:
     scope: report
     variants: [full, kp_vector, kp_dexpilot]
     inputs: [rl_refine]
-    params: [report.profile, hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
+    params: [tables.profile, hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
     export: {table_e2e.csv: "results/{dataset}/table_e2e.csv", table_e2e.md: "results/{dataset}/table_e2e.md",
              table_e2e.tex: "results/{dataset}/table_e2e.tex"}
   table_hoi:
@@ -261,7 +266,7 @@ tasks:
     scope: report
     variants: [full, wo_cc]
     inputs: [init_eval, hoi_eval]
-    params: [report.profile, hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
+    params: [tables.profile, hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
     export: {table_hoi.csv: "results/{dataset}/table_hoi.csv", table_hoi.md: "results/{dataset}/table_hoi.md",
              table_hoi.tex: "results/{dataset}/table_hoi.tex"}
   table_ablation:
@@ -269,10 +274,22 @@ tasks:
     scope: report
     variants: [wo_cc, wo_lap, wo_cpl, full]
     inputs: [rl_refine]
-    params: [report.profile, hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
+    params: [tables.profile, hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
     export: {table_ablation.csv: "results/{dataset}/table_ablation.csv",
              table_ablation.md: "results/{dataset}/table_ablation.md",
              table_ablation.tex: "results/{dataset}/table_ablation.tex"}
+  # --- sequence reports (issue 11): `c2dex report --seq S`, `make report` (docs/report.md) ---
+  report:
+    fn: tasks/report.py:report
+    inputs: [frames, hoi_solve, stable_contacts, retarget_solve, ground_truth, replay, rl_refine]
+    optional: [ground_truth, replay, rl_refine]     # own videos: no truth, so no simulation
+    params: [hand.mano_dir, report]
+    export: {overlay.mp4: "results/{dataset}/report/{seq}_{variant}/overlay.mp4",
+             overlay.webm: "results/{dataset}/report/{seq}_{variant}/overlay.webm",
+             contacts.png: "results/{dataset}/report/{seq}_{variant}/contacts.png",
+             errors.png: "results/{dataset}/report/{seq}_{variant}/errors.png",
+             scene.rrd: "results/{dataset}/report/{seq}_{variant}/scene.rrd",
+             summary.json: "results/{dataset}/report/{seq}_{variant}/summary.json"}
 
 targets:
   import: [frames, perception, ground_truth]   # a target may not share a task's name
@@ -290,6 +307,7 @@ targets:
   table-hoi: [table_hoi]              # Table II
   table-ablation: [table_ablation]    # Table IV
   tables: [table_e2e, table_hoi, table_retarget, table_ablation]
+  reports: [report]        # every sequence's report; `c2dex report` adds index.html (docs/report.md)
 
 # allowed values, checked at load for params, --set and every variant (docs/engine.md)
 checks:
@@ -298,9 +316,10 @@ checks:
              min_samples: {min: 1}}
   eval: {sd_frames: {min: 1}, cd_frames: {min: 1}}
   segments: {eps_theta: {above: 0}, eps_trans: {above: 0}, eps_rot: {above: 0}, smooth: {min: 0}}
-  report: {profile: {choices: [full, quick]}}
+  tables: {profile: {choices: [full, quick]}}
   hoi: {iterations: {min: 0}, lr: {above: 0}, near_band: {above: 0}, refresh_every: {min: 1}, log_every: {min: 1},
         contact_scale: {min: 0}}
   sim:
     env: {num_envs: {min: 1}, threads: {min: 1}, min_steps: {min: 0}, max_episode_length: {min: 1}}
     ppo: {iterations: {min: 1}, steps_per_env: {min: 1}, mini_batches: {min: 1}, epochs: {min: 1}}
+  report: {contact_radius: {above: 0}}

@@ -23,7 +23,7 @@ HOI_TEX = ("Method", "$n$", "SD (cm)", "P-MPJPE (mm)", "MPJPE (mm)", r"CD (cm$^2
 def _budget(ctx) -> str:
     """The compute budget the numbers were made with, from the parameters themselves."""
     p = ctx.params
-    return (f"{p['report.profile']} profile: HOI {p['hoi.iterations']} iterations, retargeting "
+    return (f"{p['tables.profile']} profile: HOI {p['hoi.iterations']} iterations, retargeting "
             f"{p['retarget.solve.iterations']} iterations, PPO {p['sim.ppo.iterations']} iterations × "
             f"{p['sim.env.num_envs']} envs")
 
