@@ -1,0 +1,28 @@
+"""Robot output: executed or retargeted trajectories as ROS 2 bags, CSV or NPZ (docs/export.md).
+
+`from_executed` / `from_retargeted` build an `ExportTrajectory` (refusing empty or failed
+ones); `export_trajectory(traj, path, ExportOptions(...))` writes it atomically. The Inspire's
+hardware command mapping is `c2dex_flow.robot.inspire_hw`.
+"""
+
+from .api import export_trajectory
+from .frames import G1_RIGHT_MOUNT, mount_transform, ros_quaternions
+from .prepare import FORMATS, STORAGES, ExportOptions, Prepared, prepare
+from .trajectory import STAGES, ExportError, ExportTrajectory, from_executed, from_retargeted
+
+__all__ = [
+    "FORMATS",
+    "G1_RIGHT_MOUNT",
+    "STAGES",
+    "STORAGES",
+    "ExportError",
+    "ExportOptions",
+    "ExportTrajectory",
+    "Prepared",
+    "export_trajectory",
+    "from_executed",
+    "from_retargeted",
+    "mount_transform",
+    "prepare",
+    "ros_quaternions",
+]

@@ -1,0 +1,39 @@
+"""`export_trajectory`: one trajectory → a rosbag2 folder, a CSV or an NPZ file, atomically."""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+from .atomic import atomic_output
+from .prepare import ExportOptions, prepare
+from .rosbag2 import write_rosbag2
+from .tables import write_csv, write_npz
+from .trajectory import ExportError, ExportTrajectory
+
+log = logging.getLogger(__name__)
+
+
+def export_trajectory(traj: ExportTrajectory, out: Path | str, options: ExportOptions | None = None,
+                      info: dict[str, str] | None = None) -> Path:
+    """Write `traj` to `out` in `options.format`; returns `out`. Nothing is written when the
+    trajectory or the options are refused (ExportError) or a writer fails: the output appears
+    only once complete. `info`: extra metadata (e.g. dataset, sequence, variant)."""
+    options = (options or ExportOptions()).check()
+    prep = prepare(traj, options, info)
+    out = Path(out)
+    with atomic_output(out, options.force) as tmp:
+        try:
+            if options.format == "rosbag2":
+                write_rosbag2(prep, tmp, options.storage)
+            elif options.format == "csv":
+                write_csv(prep, tmp)
+            else:
+                write_npz(prep, tmp)
+        except ExportError:
+            raise
+        except Exception as exc:
+            raise ExportError(f"{out}: writing the {options.format} export failed: "
+                              f"{type(exc).__name__}: {exc}".splitlines()[0]) from exc
+    log.info("%s: %d frames of the %s trajectory (%s)", out, prep.n_frames, traj.stage, options.format)
+    return out

@@ -1,0 +1,39 @@
+"""Atomic output: write into a temporary path next to the target, rename on success, remove on
+any error, so a failed export leaves nothing behind (never a half-written bag or table)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from .trajectory import ExportError
+
+
+@contextmanager
+def atomic_output(target: Path | str, force: bool = False) -> Iterator[Path]:
+    """Yield a not-yet-existing path with `target`'s name inside a temporary folder next to
+    `target`; after the block it becomes `target` (a file or a folder, e.g. a rosbag2 folder,
+    whose inner file names follow its name). An existing `target` is an ExportError unless
+    `force`, which replaces it only once the new output is complete."""
+    target = Path(target)
+    if target.exists() and not force:
+        raise ExportError(f"{target}: exists already (pass --force to replace it)")
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.is_dir():
+        raise ExportError(f"{target}: the folder {parent} does not exist")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".c2dex-tmp", dir=parent))
+    try:
+        out = tmp / target.name
+        yield out
+        if not out.exists():
+            raise ExportError(f"{target}: the writer produced nothing")
+        if target.exists():     # force: move the old one aside, then swap in the new one
+            old = tmp / f"{target.name}.old"
+            os.replace(target, old)
+        os.replace(out, target)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
