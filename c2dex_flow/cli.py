@@ -1,4 +1,4 @@
-"""`c2dex`: run, status, explain, show, gc (and the dataset tools)."""
+"""`c2dex`: run, status, explain, show, gc, export (and the dataset tools)."""
 
 from __future__ import annotations
 
@@ -82,6 +82,32 @@ def build_parser() -> argparse.ArgumentParser:
     _common(gc, variants=False)
     gc.add_argument("--keep", type=int, default=50, help="also keep the N newest others")
     gc.add_argument("--dry-run", action="store_true")
+    export = sub.add_parser("export", help="an executed or retargeted trajectory as a ROS 2 bag, CSV "
+                            "or NPZ (docs/export.md)")
+    export.add_argument("--seq", "-s", required=True, help="the sequence")
+    _common(export)
+    export.add_argument("--stage", choices=["executed", "retargeted"], default="executed",
+                        help="executed: the simulated residual-RL result (rl_refine, default); "
+                        "retargeted: the retargeting optimiser's output (retarget_solve)")
+    export.add_argument("--format", choices=["rosbag2", "csv", "npz"], default="rosbag2")
+    export.add_argument("--storage", choices=["sqlite3", "mcap"], default="sqlite3",
+                        help="rosbag2 storage plugin")
+    export.add_argument("--out", required=True, help="output path (a bag folder, or a .csv/.npz file)")
+    export.add_argument("--force", action="store_true", help="replace an existing output")
+    export.add_argument("--side", choices=["right", "left"], default=None,
+                        help="the hand (default: the trajectory's; it must agree)")
+    export.add_argument("--mount", default="none", metavar="none|g1|'X Y Z R P Y'",
+                        help="wrist mounting offset, arm wrist link → hand base: none (the hand base "
+                        "pose), g1 (right Inspire on the G1, hands.md §1.2) or six numbers (m, rad)")
+    export.add_argument("--world-frame", default="world", help="frame_id of the poses (the "
+                        "sequence's camera frame)")
+    export.add_argument("--wrist-frame", default=None, help="name of what the wrist pose locates")
+    export.add_argument("--namespace", default="/c2dex", help="topic prefix")
+    export.add_argument("--start-time", default="0", metavar="SECONDS",
+                        help="time stamp of frame 0 (s, decimal; default 0)")
+    export.add_argument("--joint-prefix", default="", help="prepended to joint names (Unitree: R_ or L_)")
+    export.add_argument("--hardware", choices=["auto", "on", "off"], default="auto",
+                        help="the Inspire [0, 1] command topic (auto: when the hand is an Inspire)")
     synth = sub.add_parser("synth", help="generate a SynthHOI set in the upstream tools' formats")
     synth.add_argument("--out", required=True, help="output folder (one sub-folder per sequence)")
     synth.add_argument("--n", type=int, default=4, help="number of sequences")
@@ -276,8 +302,113 @@ def cmd_gc(args) -> int:
     return 0
 
 
+def _done_artifacts(session, dataset: str, seq: str, variant: str, tasks: Sequence[str]) -> dict:
+    """task → the `Artifact` of (task, dataset, seq, variant) when it is computed and current;
+    PipelineError (saying which `c2dex run` computes it) otherwise."""
+    from .flow.context import Artifact
+    from .flow.inspect import StatusWalker
+    from .flow.planner import Node
+    from .flow.store import UNAVAILABLE
+
+    nodes = session.nodes(list(tasks), dataset, [seq], [variant])
+    statuses = {s.node: s for s in StatusWalker(session).walk(nodes)}
+    out = {}
+    for task in tasks:
+        st = statuses[Node(task, dataset, seq, variant)]
+        where = f"{task} of {dataset}/{seq} (variant {variant})"
+        if st.state != "done":
+            why = f"{st.state} ({st.reason})" if st.reason else st.state
+            raise PipelineError(f"{where} is {why}: compute it first with `c2dex run {task} "
+                                f"--dataset {dataset} --seq {seq} --variant {variant}`")
+        manifest = session.store.valid_manifest(task, st.key)
+        if UNAVAILABLE in manifest:
+            raise PipelineError(f"{where} is not available: {manifest[UNAVAILABLE]}")
+        out[task] = Artifact(session.store.artifact_dir(task, st.key), manifest)
+    return out
+
+
+def _start_ns(text: str) -> int:
+    from decimal import Decimal, InvalidOperation
+
+    try:
+        ns = Decimal(text) * 1_000_000_000
+    except InvalidOperation:
+        raise PipelineError(f"--start-time {text!r}: expected seconds, e.g. 0 or 1700000000.5") from None
+    if ns < 0 or ns != ns.to_integral_value():
+        raise PipelineError(f"--start-time {text!r}: expected non-negative seconds with at most 9 decimals")
+    return int(ns)
+
+
+def _mount(text: str):
+    parts = text.replace(",", " ").split()
+    if len(parts) == 1:
+        return parts[0]
+    try:
+        return tuple(float(p) for p in parts)
+    except ValueError:
+        raise PipelineError(f"--mount {text!r}: expected none, g1 or six numbers "
+                            "'x y z roll pitch yaw'") from None
+
+
+def cmd_export(args) -> int:
+    session = _session(args)
+    dataset = session.pipeline.dataset(args.dataset).name
+    variants = _variants(session, args)
+    if len(variants) != 1:
+        raise PipelineError(f"export writes one trajectory: pass one --variant (got {', '.join(variants)})")
+    if args.seq not in session.sequences(dataset):
+        raise PipelineError(f"dataset '{dataset}': unknown sequence '{args.seq}'")
+    tasks = ["rl_refine", "retarget_solve"] if args.stage == "executed" else ["retarget_solve", "hoi_solve"]
+    arts = _done_artifacts(session, dataset, args.seq, variants[0], tasks)
+    session.close()
+    options = dict(format=args.format, storage=args.storage, side=args.side, world_frame=args.world_frame,
+                   mount=_mount(args.mount), wrist_frame=args.wrist_frame, namespace=args.namespace,
+                   start_ns=_start_ns(args.start_time), joint_prefix=args.joint_prefix,
+                   hardware=args.hardware, force=args.force)
+    info = {"dataset": dataset, "seq": args.seq, "variant": variants[0]}
+    print(_export(args.stage, arts, args.out, options, info))
+    return 0
+
+
+def _export(stage: str, arts: dict, out: str, options: dict, info: dict) -> str:
+    """Read the stage's artifacts and write the export (library calls only)."""
+    import torch
+
+    from .export import (
+        ExportError,
+        ExportOptions,
+        export_trajectory,
+        from_executed,
+        from_retargeted,
+        refuse_failed,
+    )
+    from .flow.errors import DamagedArtifact
+    from .io.errors import FormatError
+    from .io.executed import read_executed
+    from .io.hoi import read_hoi
+    from .io.robot_traj import read_robot_traj
+    from .robot import load_robot_hand
+
+    try:
+        traj = read_robot_traj(arts["retarget_solve"])
+        if stage == "executed":
+            source = str(arts["rl_refine"].file("executed.parquet"))
+            ex = read_executed(arts["rl_refine"])
+            refuse_failed(ex, source)           # before loading the hand
+            hand = load_robot_hand(traj.hand, side=traj.side, dtype=torch.float64)
+            data = from_executed(ex, hand, traj.fps, source)
+        else:
+            source = str(arts["retarget_solve"].file("robot.parquet"))
+            obj = read_hoi(arts["hoi_solve"]).object.poses
+            data = from_retargeted(traj, obj, source)
+        return str(export_trajectory(data, out, ExportOptions(**options), info))
+    except (ExportError, FormatError, DamagedArtifact) as exc:
+        raise PipelineError(str(exc).splitlines()[0]) from None
+
+
 COMMANDS = {"run": cmd_run, "status": cmd_status, "verify": cmd_verify, "explain": cmd_explain,
-            "show": cmd_show, "gc": cmd_gc, "synth": cmd_synth}
+            "show": cmd_show, "gc": cmd_gc, "synth": cmd_synth,
+            "export": cmd_export}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -8,7 +8,14 @@ hardware command mapping is `c2dex_flow.robot.inspire_hw`.
 from .api import export_trajectory
 from .frames import G1_RIGHT_MOUNT, mount_transform, ros_quaternions
 from .prepare import FORMATS, STORAGES, ExportOptions, Prepared, prepare
-from .trajectory import STAGES, ExportError, ExportTrajectory, from_executed, from_retargeted
+from .trajectory import (
+    STAGES,
+    ExportError,
+    ExportTrajectory,
+    from_executed,
+    from_retargeted,
+    refuse_failed,
+)
 
 __all__ = [
     "FORMATS",
@@ -24,5 +31,6 @@ __all__ = [
     "from_retargeted",
     "mount_transform",
     "prepare",
+    "refuse_failed",
     "ros_quaternions",
 ]

@@ -22,6 +22,9 @@ def export_trajectory(traj: ExportTrajectory, out: Path | str, options: ExportOp
     options = (options or ExportOptions()).check()
     prep = prepare(traj, options, info)
     out = Path(out)
+    if options.format == "rosbag2" and out.suffix == ".bag":
+        raise ExportError(f"{out}: a rosbag2 bag is a folder, and readers (rosbags' AnyReader, "
+                          "rosbag) take a '.bag' name for a ROS 1 bag file: drop the suffix")
     with atomic_output(out, options.force) as tmp:
         try:
             if options.format == "rosbag2":

@@ -101,6 +101,17 @@ def from_retargeted(traj, obj_poses: np.ndarray | None = None, source: str = "")
                             np.asarray(traj.wrist_transl, dtype=np.float64), rot, transl).check()
 
 
+def refuse_failed(ex, where: str = "<executed trajectory>") -> None:
+    """ExportError unless the executed trajectory (`Executed`) has frames and completed."""
+    if ex.n_frames == 0:
+        raise ExportError(f"{where}: the executed trajectory has no frames; nothing to export")
+    if ex.status != "complete":
+        bad = ~np.isfinite(np.asarray(ex.obj_transl)).all(axis=1)
+        at = f" (NaN from frame {int(np.argmax(bad))} of {ex.n_frames})" if bad.any() else ""
+        raise ExportError(f"{where}: the simulation ended '{ex.status}'{at}, a failed trajectory; "
+                          "nothing exported")
+
+
 def from_executed(ex, hand, fps: float, source: str = "") -> ExportTrajectory:
     """The simulated result (`Executed`: measured actuated joints in actuator order, named by
     `ex.joint_names`) on `hand` (a `RobotHand`), its coupled joints filled in by
@@ -109,13 +120,7 @@ def from_executed(ex, hand, fps: float, source: str = "") -> ExportTrajectory:
     import torch
 
     where = source or "<executed trajectory>"
-    if ex.n_frames == 0:
-        raise ExportError(f"{where}: the executed trajectory has no frames; nothing to export")
-    if ex.status != "complete":
-        bad = ~np.isfinite(np.asarray(ex.obj_transl)).all(axis=1)
-        at = f" (NaN from frame {int(np.argmax(bad))} of {ex.n_frames})" if bad.any() else ""
-        raise ExportError(f"{where}: the simulation ended '{ex.status}'{at}, a failed trajectory; "
-                          "nothing exported")
+    refuse_failed(ex, where)
     names = list(ex.joint_names)
     missing = [n for n in hand.joint_names if n not in names]
     if missing:
