@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 C2DEX  := $(BIN)/c2dex
 
-.PHONY: setup test test-all lint demo demo-toy hoi-metrics rl-eval table-retarget bench bench-engine bench-models \
+.PHONY: setup test test-all lint demo demo-toy hoi-metrics rl-eval table-retarget export bench bench-engine bench-models \
 	bench-synth bench-hoi bench-rl bench-retarget clean
 
 setup: $(VENV)/.installed
@@ -82,3 +82,20 @@ rl-eval: setup
 table-retarget: setup
 	$(C2DEX) run table-retarget --dataset $(DATASET) -j 2
 	@echo "results/$(DATASET)/table_retarget.{csv,md,tex}"
+
+# a trajectory for the robot stack (issue 13, docs/export.md): one sequence's executed (residual-RL)
+# result as a ROS 2 bag folder by default; STAGE=retargeted, FORMAT=csv|npz, STORAGE=mcap,
+# EXPORT_ARGS='--mount g1 --force' pass through
+VARIANT ?= full
+STAGE   ?= executed
+FORMAT  ?= rosbag2
+STORAGE ?= sqlite3
+EXT_rosbag2 :=
+EXT_csv     := .csv
+EXT_npz     := .npz
+OUT ?= results/$(DATASET)/export/$(SEQ)_$(VARIANT)_$(STAGE)$(EXT_$(FORMAT))
+export: setup
+	@test -n "$(SEQ)" || { echo "usage: make export SEQ=<sequence> [DATASET=synth] [VARIANT=full] [STAGE=executed] [FORMAT=rosbag2] [OUT=...]"; exit 2; }
+	@mkdir -p $(dir $(OUT))
+	$(C2DEX) export --seq $(SEQ) --dataset $(DATASET) --variant $(VARIANT) --stage $(STAGE) \
+	  --format $(FORMAT) --storage $(STORAGE) --out $(OUT) $(EXPORT_ARGS)
