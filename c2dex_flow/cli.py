@@ -377,6 +377,7 @@ def _export(stage: str, arts: dict, out: str, options: dict, info: dict) -> str:
     from .export import (
         ExportError,
         ExportOptions,
+        check_output,
         export_trajectory,
         from_executed,
         from_retargeted,
@@ -390,6 +391,8 @@ def _export(stage: str, arts: dict, out: str, options: dict, info: dict) -> str:
     from .robot import load_robot_hand
 
     try:
+        opts = ExportOptions(**options).check()
+        check_output(out, opts)                 # before reading anything
         traj = read_robot_traj(arts["retarget_solve"])
         if stage == "executed":
             source = str(arts["rl_refine"].file("executed.parquet"))
@@ -401,7 +404,7 @@ def _export(stage: str, arts: dict, out: str, options: dict, info: dict) -> str:
             source = str(arts["retarget_solve"].file("robot.parquet"))
             obj = read_hoi(arts["hoi_solve"]).object.poses
             data = from_retargeted(traj, obj, source)
-        return str(export_trajectory(data, out, ExportOptions(**options), info))
+        return str(export_trajectory(data, out, opts, info))
     except (ExportError, FormatError, DamagedArtifact) as exc:
         raise PipelineError(str(exc).splitlines()[0]) from None
 

@@ -179,7 +179,7 @@ def test_retargeted_bag_mount_start_time_names(tmp_path):
     assert meta["custom_data"]["c2dex.wrist_frame"] == "right_wrist_yaw_link"
 
 
-def test_g1_mount_matches_the_documented_geometry():
+def test_g1_mount_matches_the_documented_geometry(tmp_path):
     # hands.md §1.2: on the G1 the fingers point along the wrist link's +x, the palm normal along
     # its +y; the hand base link sits 0.0415 m out along x. Inspire `base`: z = fingers, x = palm.
     R = G1_RIGHT_MOUNT[:3, :3]
@@ -187,8 +187,9 @@ def test_g1_mount_matches_the_documented_geometry():
     np.testing.assert_allclose(R @ [1, 0, 0], [0, 1, 0], atol=1e-12)
     np.testing.assert_allclose(G1_RIGHT_MOUNT[:3, 3], [0.0415, 0, 0], atol=1e-12)
     traj = from_retargeted(data.retargeted(T=2, side="left"))
-    with pytest.raises(ExportError, match="left"):
-        export_trajectory(traj, "/nonexistent/x.csv", ExportOptions(format="csv", mount="g1"))
+    with pytest.raises(ExportError, match="only the right G1 wrist"):
+        export_trajectory(traj, tmp_path / "x.csv", ExportOptions(format="csv", mount="g1"))
+    no_leftovers(tmp_path, tmp_path / "x.csv")
     # a custom mount: six numbers, URDF xyz rpy
     from c2dex_flow.export import mount_transform
 

@@ -5,7 +5,7 @@ ones); `export_trajectory(traj, path, ExportOptions(...))` writes it atomically.
 hardware command mapping is `c2dex_flow.robot.inspire_hw`.
 """
 
-from .api import export_trajectory
+from .api import check_output, export_trajectory
 from .frames import G1_RIGHT_MOUNT, mount_transform, ros_quaternions
 from .prepare import FORMATS, STORAGES, ExportOptions, Prepared, prepare
 from .trajectory import (
@@ -26,6 +26,7 @@ __all__ = [
     "ExportOptions",
     "ExportTrajectory",
     "Prepared",
+    "check_output",
     "export_trajectory",
     "from_executed",
     "from_retargeted",

@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from .atomic import atomic_output
+from .atomic import atomic_output, check_target
 from .prepare import ExportOptions, prepare
 from .rosbag2 import write_rosbag2
 from .tables import write_csv, write_npz
@@ -14,17 +14,25 @@ from .trajectory import ExportError, ExportTrajectory
 log = logging.getLogger(__name__)
 
 
+def check_output(out: Path | str, options: ExportOptions) -> Path:
+    """ExportError when `out` cannot take an export under `options` (exists without `force`,
+    no parent folder, a `.bag` name for a rosbag2 folder); cheap, so callers check first."""
+    out = Path(out)
+    if options.format == "rosbag2" and out.suffix == ".bag":
+        raise ExportError(f"{out}: a rosbag2 bag is a folder, and readers (rosbags' AnyReader, "
+                          "rosbag) take a '.bag' name for a ROS 1 bag file: drop the suffix")
+    check_target(out, options.force)
+    return out
+
+
 def export_trajectory(traj: ExportTrajectory, out: Path | str, options: ExportOptions | None = None,
                       info: dict[str, str] | None = None) -> Path:
     """Write `traj` to `out` in `options.format`; returns `out`. Nothing is written when the
     trajectory or the options are refused (ExportError) or a writer fails: the output appears
     only once complete. `info`: extra metadata (e.g. dataset, sequence, variant)."""
     options = (options or ExportOptions()).check()
+    out = check_output(out, options)        # before any work; atomic_output checks again
     prep = prepare(traj, options, info)
-    out = Path(out)
-    if options.format == "rosbag2" and out.suffix == ".bag":
-        raise ExportError(f"{out}: a rosbag2 bag is a folder, and readers (rosbags' AnyReader, "
-                          "rosbag) take a '.bag' name for a ROS 1 bag file: drop the suffix")
     with atomic_output(out, options.force) as tmp:
         try:
             if options.format == "rosbag2":

@@ -13,6 +13,17 @@ from pathlib import Path
 from .trajectory import ExportError
 
 
+def check_target(target: Path | str, force: bool = False) -> Path:
+    """ExportError when `target` exists (unless `force`) or its folder does not."""
+    target = Path(target)
+    if target.exists() and not force:
+        raise ExportError(f"{target}: exists already (pass --force to replace it)")
+    parent = target.parent if str(target.parent) else Path(".")
+    if not parent.is_dir():
+        raise ExportError(f"{target}: the folder {parent} does not exist")
+    return parent
+
+
 @contextmanager
 def atomic_output(target: Path | str, force: bool = False) -> Iterator[Path]:
     """Yield a not-yet-existing path with `target`'s name inside a temporary folder next to
@@ -20,11 +31,7 @@ def atomic_output(target: Path | str, force: bool = False) -> Iterator[Path]:
     whose inner file names follow its name). An existing `target` is an ExportError unless
     `force`, which replaces it only once the new output is complete."""
     target = Path(target)
-    if target.exists() and not force:
-        raise ExportError(f"{target}: exists already (pass --force to replace it)")
-    parent = target.parent if str(target.parent) else Path(".")
-    if not parent.is_dir():
-        raise ExportError(f"{target}: the folder {parent} does not exist")
+    parent = check_target(target, force)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".c2dex-tmp", dir=parent))
     try:
         out = tmp / target.name
