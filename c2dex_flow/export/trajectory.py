@@ -116,7 +116,8 @@ def from_executed(ex, hand, fps: float, source: str = "") -> ExportTrajectory:
     """The simulated result (`Executed`: measured actuated joints in actuator order, named by
     `ex.joint_names`) on `hand` (a `RobotHand`), its coupled joints filled in by
     `hand.expand` (the hand's mimic rule). `fps`: the frame rate of the trajectory it executed.
-    A trajectory whose simulation did not complete is refused."""
+    A trajectory whose simulation did not complete is refused. Load the hand with
+    `dtype=torch.float64` (as the CLI does): a float32 hand rounds the mimic multipliers."""
     import torch
 
     where = source or "<executed trajectory>"
