@@ -4,7 +4,8 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 C2DEX  := $(BIN)/c2dex
 
-.PHONY: setup test test-all lint demo demo-toy hoi-metrics rl-eval table-retarget export bench bench-engine bench-models \
+.PHONY: setup test test-all lint demo demo-toy hoi-metrics rl-eval table-retarget table-e2e table-hoi \
+	table-ablation tables export bench bench-engine bench-models \
 	bench-synth bench-hoi bench-rl bench-retarget clean
 
 setup: $(VENV)/.installed
@@ -28,10 +29,16 @@ lint: setup
 	$(BIN)/ruff check c2dex_flow tasks datasets tests benchmarks examples
 
 # a small SynthHOI set, then the C2Dex pipeline on it; results and pictures land in results/
+# the whole method on a small SynthHOI set: all four tables and every sequence's report, in the
+# quick profile (fewer iterations, a smaller RL budget; the table captions say so)
+QUICK := --set tables.profile=quick --set hoi.iterations=300 --set retarget.solve.iterations=600 \
+	--set sim.ppo.iterations=8 --set sim.env.num_envs=8 --set retarget.geort.fk_steps=300 \
+	--set retarget.geort.ik_steps=150
 demo: setup
 	$(C2DEX) synth --out data/synth --n 4 --seed 0 --difficulty medium
-	$(C2DEX) run -j 2
-	$(C2DEX) status
+	MUJOCO_GL=egl $(C2DEX) run tables --dataset synth -j 2 $(QUICK)
+	MUJOCO_GL=egl $(C2DEX) report --dataset synth -j 2 $(QUICK)
+	@ls results/synth/table_*.md results/synth/index.html
 
 # the engine alone, on the 4-task toy pipeline
 demo-toy: setup
@@ -82,6 +89,11 @@ rl-eval: setup
 table-retarget: setup
 	$(C2DEX) run table-retarget --dataset $(DATASET) -j 2
 	@echo "results/$(DATASET)/table_retarget.{csv,md,tex}"
+# the paper's Tables I (end to end), II (HOI), IV (ablations), and all four (full profile; each table
+# task spans its own variants: docs/metrics.md "Tables")
+table-e2e table-hoi table-ablation tables: setup
+	MUJOCO_GL=egl $(C2DEX) run $@ --dataset $(DATASET) -j 2
+	@ls results/$(DATASET)/table_*.md
 # sequence reports (issue 11): per sequence an overlay video, contact heat map, error curves and a
 # rerun recording under results/$(DATASET)/report/, then results/$(DATASET)/index.html embedding the
 # tables found there (docs/report.md); `c2dex report --seq S` makes one sequence's

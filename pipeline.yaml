@@ -58,6 +58,8 @@ params:
     scene: {timestep: 0.002, iterations: 50, impratio: 10.0, density: 500.0, friction: 1.0,
             torsional: 0.005, rolling: 0.0001, table: true, table_friction: 0.5, kp: 10.0,
             damping: 0.1, max_speed: 50.0}               # c2dex_flow/sim/scene.py SceneConfig
+    register: true         # carry the trajectory onto the true initial object pose (sim/alignment.py)
+    grip: {enabled: false, depth: 0.02, gate: 0.02, damping: 0.0001}   # squeezing servo targets (sim/grip.py)
     env: {num_envs: 16, threads: 2, pos_scale: 0.02, rot_scale: 0.2, finger_scale: 0.15,
           rsi_fraction: 0.9, term_pos: 0.06, term_rot: 1.0, min_steps: 8, max_episode_length: 400,
           seed: 0}                                     # c2dex_flow/sim/rl_env.py EnvConfig
@@ -165,7 +167,7 @@ tasks:
     params: [hand.mano_dir, eval, sim.sd]
   hoi_eval:
     fn: tasks/hoi.py:hoi_eval
-    inputs: [hoi_solve, ground_truth, gt_convex, stable_contacts, contact_obs]
+    inputs: [source, hoi_solve, ground_truth, gt_convex, stable_contacts, contact_obs]
     params: [hand.mano_dir, eval, sim.sd]
   hoi_figure:
     fn: tasks/figures.py:hoi_figure
@@ -239,12 +241,12 @@ tasks:
   # --- execution in physics (issue 10) ---
   replay:
     fn: tasks/sim.py:replay
-    inputs: [retarget_solve, ground_truth, gt_convex]
-    params: [sim.scene]
+    inputs: [retarget_solve, hoi_solve, ground_truth, gt_convex]
+    params: [sim.scene, sim.register, sim.grip]
   rl_refine:
     fn: tasks/sim.py:rl_refine
     inputs: [retarget_solve, hoi_solve, ground_truth, gt_convex]
-    params: [sim.scene, sim.env, sim.ppo]
+    params: [sim.scene, sim.register, sim.grip, sim.env, sim.ppo]
     export: {curve.png: "results/{dataset}/figures/{seq}_{variant}_rl_curve.png"}
   rl_eval:
     fn: tasks/sim.py:rl_eval
@@ -320,6 +322,7 @@ checks:
   hoi: {iterations: {min: 0}, lr: {above: 0}, near_band: {above: 0}, refresh_every: {min: 1}, log_every: {min: 1},
         contact_scale: {min: 0}}
   sim:
+    grip: {depth: {min: 0}, gate: {above: 0}, damping: {above: 0}}
     env: {num_envs: {min: 1}, threads: {min: 1}, min_steps: {min: 0}, max_episode_length: {min: 1}}
     ppo: {iterations: {min: 1}, steps_per_env: {min: 1}, mini_batches: {min: 1}, epochs: {min: 1}}
   report: {contact_radius: {above: 0}}

@@ -4,6 +4,7 @@ and write tables."""
 
 import numpy as np
 from c2dex_tasks.objects import note_repair, read_parts
+from c2dex_tasks.provenance import generator
 
 from c2dex_flow.contacts.observe import ContactObservations, observe_contacts
 from c2dex_flow.contacts.segments import stable_segments, wrist_in_object
@@ -167,7 +168,7 @@ def hoi_eval(ctx):
     row = score_hand(hand_model, solved, truth, _eval_config(ctx), estimate)
     row.update(score_contacts((t["frame"], t["vertex"], t["target"].reshape(-1, 3)), n_stable,
                               (obs["frame"], obs["vertex"]), truth))
-    return {"table": _rows({"solved": row})}
+    return {"table": {**_rows({"solved": row}), "generator": [generator(ctx.source)]}}
 
 
 METRIC_COLUMNS = ["pen_max_mm", "pen_frac_5mm", "contact_precision", "contact_recall", "contact_f1",

@@ -12,13 +12,16 @@ import logging
 import numpy as np
 from c2dex_tasks.objects import read_parts
 
+from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.io.executed import write_executed
 from c2dex_flow.io.hoi import read_hoi
 from c2dex_flow.io.robot_traj import read_robot_traj
 from c2dex_flow.metrics.execution import execution_metrics
 from c2dex_flow.robot import load_robot_hand
 from c2dex_flow.runtime import torch_threads
+from c2dex_flow.sim.alignment import initial_registration, register_poses
 from c2dex_flow.sim.batch import BatchSim, make_reference
+from c2dex_flow.sim.grip import GripConfig, grip_targets
 from c2dex_flow.sim.ppo import PPOConfig, rollout, train_residual
 from c2dex_flow.sim.rl_env import EnvConfig
 from c2dex_flow.sim.scene import SceneConfig, build_scene
@@ -28,15 +31,32 @@ METRICS = ("ate_pos_m", "ate_rot_rad", "success_relaxed", "success_strict")
 
 
 def _setup(ctx):
+    """The robot trajectory registered to the simulator's world, the truth, the scene, and the
+    reconstructed object trajectory (registered alike) the refinement follows."""
     traj = read_robot_traj(ctx.input("retarget_solve"))
     gt = read_hoi(ctx.input("ground_truth"))
     if gt.gravity is None:
         raise ValueError(f"{ctx.seq}: the ground truth has no gravity direction; the scene needs one")
+    hoi = read_hoi(ctx.input("hoi_solve"))
     parts = read_parts(ctx.input("gt_convex"))
     hand = load_robot_hand(traj.hand, side=traj.side)
     model, index = build_scene(hand, parts, gt.object.poses[0], gt.gravity,
                                SceneConfig(**ctx.params["sim.scene"]))
-    return traj, gt, model, index
+    follow = hoi.object.poses.copy()
+    if ctx.params["sim.register"]:
+        reg = initial_registration(hoi.object.poses[0], gt.object.poses[0])
+        traj.wrist_rot, traj.wrist_transl = register_poses(reg, traj.wrist_rot, traj.wrist_transl)
+        follow[:, :3, :3], follow[:, :3, 3] = register_poses(reg, follow[:, :3, :3], follow[:, :3, 3])
+        ctx.out.info["registration_mm"] = round(float(1000 * np.linalg.norm(reg[:3, 3])), 2)
+    grip = GripConfig(**ctx.params["sim.grip"])
+    ctrl = None
+    if grip.enabled:
+        with torch_threads(1):
+            ctrl = grip_targets(hand, traj, index.ctrl_joints, ObjectModel.from_trimesh(hoi.object.mesh),
+                                follow, grip)
+        ctx.out.info["grip_frames"] = int(ctrl[1].sum())
+        ctrl = ctrl[0]
+    return traj, gt, model, index, follow, ctrl
 
 
 def _finish(ctx, ex, gt, stage: str, method: str) -> None:
@@ -50,9 +70,9 @@ def _finish(ctx, ex, gt, stage: str, method: str) -> None:
 
 def replay(ctx):
     """Open-loop execution of the robot trajectory."""
-    traj, gt, model, index = _setup(ctx)
+    traj, gt, model, index, _, ctrl = _setup(ctx)
     sim = BatchSim(model, index, traj.fps, n=1)
-    ref = make_reference(traj, index, gt.object.poses)
+    ref = make_reference(traj, index, gt.object.poses, ctrl=ctrl)
     with torch_threads(1):
         ex = rollout(sim, ref, None, EnvConfig(num_envs=1, threads=1))
     _finish(ctx, ex, gt, "replay", traj.method)
@@ -77,11 +97,10 @@ def rl_refine(ctx):
     """Residual PPO on top of the robot trajectory, then the deterministic rollout."""
     import torch
 
-    traj, gt, model, index = _setup(ctx)
-    hoi = read_hoi(ctx.input("hoi_solve"))
+    traj, gt, model, index, follow, ctrl = _setup(ctx)
     env_cfg = EnvConfig(**ctx.params["sim.env"])
     ppo = PPOConfig(**{**ctx.params["sim.ppo"], "hidden": tuple(ctx.params["sim.ppo.hidden"])})
-    ref = make_reference(traj, index, hoi.object.poses, start=gt.object.poses[0])
+    ref = make_reference(traj, index, follow, start=gt.object.poses[0], ctrl=ctrl)
     with torch_threads(1):
         sim = BatchSim(model, index, traj.fps, n=env_cfg.num_envs, threads=env_cfg.threads)
         try:

@@ -48,15 +48,20 @@ class Reference:
         return len(self.ctrl)
 
 
-def make_reference(traj, index: SceneIndex, obj_poses: np.ndarray, start: np.ndarray | None = None
-                   ) -> Reference:
+def make_reference(traj, index: SceneIndex, obj_poses: np.ndarray, start: np.ndarray | None = None,
+                   ctrl: np.ndarray | None = None) -> Reference:
     """A `Reference` from a RobotTrajectory, the object poses to follow (T, 4, 4) and the
-    object's initial pose (4, 4; default the first of `obj_poses`)."""
+    object's initial pose (4, 4; default the first of `obj_poses`). `ctrl` (T, nu, actuator
+    order) replaces the trajectory's own joints as servo targets (e.g. `grip.grip_targets`);
+    resets still start from the trajectory's joints."""
     T = traj.n_frames
     if len(obj_poses) != T:
         raise ValueError(f"reference: the trajectory has {T} frames, the object truth {len(obj_poses)}")
     cols = [traj.full_joint_names.index(n) for n in index.ctrl_joints]
-    return Reference(traj.q_full, list(traj.full_joint_names), traj.q_full[:, cols],
+    servo = traj.q_full[:, cols] if ctrl is None else np.asarray(ctrl, np.float64)
+    if servo.shape != (T, len(cols)):
+        raise ValueError(f"reference: servo targets of shape {servo.shape}, expected {(T, len(cols))}")
+    return Reference(traj.q_full, list(traj.full_joint_names), servo,
                      traj.wrist_rot, traj.wrist_transl, obj_poses[:, :3, :3], obj_poses[:, :3, 3],
                      np.asarray(traj.contact_active, bool), float(traj.fps),
                      None if start is None else np.asarray(start, np.float64))
