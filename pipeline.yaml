@@ -241,11 +241,11 @@ tasks:
   # --- execution in physics (issue 10) ---
   replay:
     fn: tasks/sim.py:replay
-    inputs: [retarget_solve, hoi_solve, ground_truth, gt_convex]
+    inputs: [source, retarget_solve, hoi_solve, ground_truth, gt_convex]
     params: [sim.scene, sim.register, sim.grip]
   rl_refine:
     fn: tasks/sim.py:rl_refine
-    inputs: [retarget_solve, hoi_solve, ground_truth, gt_convex]
+    inputs: [source, retarget_solve, hoi_solve, ground_truth, gt_convex]
     params: [sim.scene, sim.register, sim.grip, sim.env, sim.ppo]
     export: {curve.png: "results/{dataset}/figures/{seq}_{variant}_rl_curve.png"}
   rl_eval:

@@ -11,6 +11,7 @@ import logging
 
 import numpy as np
 from c2dex_tasks.objects import read_parts
+from c2dex_tasks.provenance import generator
 
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.io.executed import write_executed
@@ -64,6 +65,7 @@ def _finish(ctx, ex, gt, stage: str, method: str) -> None:
                           ex.valid)
     write_executed(ctx.out, ex)
     ctx.out.write_table("metrics", {"stage": [stage], "method": [method],
+                                    "generator": [generator(ctx.source)],
                                     **{k: np.array([float(getattr(m, k))]) for k in METRICS}})
     ctx.out.info.update({"stage": stage, **ex.summary(), **{k: float(getattr(m, k)) for k in METRICS}})
 
