@@ -6,7 +6,7 @@ C2DEX  := $(BIN)/c2dex
 
 .PHONY: setup test test-all lint demo demo-toy hoi-metrics rl-eval table-retarget table-e2e table-hoi \
 	table-ablation tables export bench bench-engine bench-models \
-	bench-synth bench-hoi bench-rl bench-retarget clean
+	bench-synth bench-hoi bench-rl bench-retarget bench-reuse clean
 
 setup: $(VENV)/.installed
 
@@ -45,7 +45,7 @@ demo-toy: setup
 	$(BIN)/python examples/toy/make_data.py examples/toy/data 20
 	cd examples/toy && ../../$(C2DEX) run all -j 2 && ../../$(C2DEX) status
 
-bench: bench-engine bench-models bench-synth bench-hoi bench-retarget bench-rl
+bench: bench-engine bench-models bench-synth bench-hoi bench-retarget bench-rl bench-reuse
 
 bench-engine: setup
 	$(BIN)/python benchmarks/bench_engine.py
@@ -64,6 +64,11 @@ bench-hoi: setup
 
 bench-rl: setup
 	$(BIN)/python benchmarks/bench_rl.py
+# artifact reuse of the tables (issue 11): on the demo set, computed first if it is not
+bench-reuse: setup
+	test -d data/synth || $(C2DEX) synth --out data/synth --n 4 --seed 0 --difficulty medium
+	MUJOCO_GL=egl $(C2DEX) run tables --dataset synth -j 2 $(QUICK)
+	$(BIN)/python benchmarks/bench_reuse.py
 bench-retarget: setup
 	$(BIN)/python benchmarks/bench_retarget.py
 
