@@ -6,6 +6,7 @@ datasets:
   synth: {adapter: synthetic, root: data/synth}          # make one: c2dex synth --out data/synth
   synth_dev: {adapter: synthetic, root: data/dev}        # docs/tuning.md: the only set tuning may look at
   synth_test: {adapter: synthetic, root: data/test}      # docs/tuning.md: acceptance numbers only
+  synth_holdout: {adapter: synthetic, root: data/holdout}  # docs/tuning.md: a fresh split (seed 303) for rules the test set suggested
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
     root: data/dexycb
@@ -60,6 +61,7 @@ params:
             damping: 0.1, max_speed: 50.0}               # c2dex_flow/sim/scene.py SceneConfig
     register: true         # carry the trajectory onto the true initial object pose (sim/alignment.py)
     grip: {enabled: false, depth: 0.02, gate: 0.02, damping: 0.0001}   # squeezing servo targets (sim/grip.py)
+    select: true           # rl_refine keeps the open-loop run where it follows the reconstruction better
     env: {num_envs: 16, threads: 2, pos_scale: 0.02, rot_scale: 0.2, finger_scale: 0.15,
           rsi_fraction: 0.9, term_pos: 0.06, term_rot: 1.0, min_steps: 8, max_episode_length: 400,
           seed: 0}                                     # c2dex_flow/sim/rl_env.py EnvConfig
@@ -246,7 +248,7 @@ tasks:
   rl_refine:
     fn: tasks/sim.py:rl_refine
     inputs: [source, retarget_solve, hoi_solve, ground_truth, gt_convex]
-    params: [sim.scene, sim.register, sim.grip, sim.env, sim.ppo]
+    params: [sim.scene, sim.register, sim.grip, sim.select, sim.env, sim.ppo]
     export: {curve.png: "results/{dataset}/figures/{seq}_{variant}_rl_curve.png"}
   rl_eval:
     fn: tasks/sim.py:rl_eval

@@ -23,7 +23,7 @@ from c2dex_flow.runtime import torch_threads
 from c2dex_flow.sim.alignment import initial_registration, register_poses
 from c2dex_flow.sim.batch import BatchSim, make_reference
 from c2dex_flow.sim.grip import GripConfig, grip_targets
-from c2dex_flow.sim.ppo import PPOConfig, rollout, train_residual
+from c2dex_flow.sim.ppo import PPOConfig, rollout, select_execution, tracking_error, train_residual
 from c2dex_flow.sim.rl_env import EnvConfig
 from c2dex_flow.sim.scene import SceneConfig, build_scene
 
@@ -110,6 +110,11 @@ def rl_refine(ctx):
         finally:
             sim.close()
         ex = rollout(BatchSim(model, index, traj.fps, n=1), ref, result.policy, env_cfg)
+        if ctx.params["sim.select"]:  # the reconstruction decides; the truth only judges
+            plain = rollout(BatchSim(model, index, traj.fps, n=1), ref, None, env_cfg)
+            ctx.out.info["tracking_error_m"] = {"refined": tracking_error(ex, ref),
+                                                "open_loop": tracking_error(plain, ref)}
+            ex, ctx.out.info["selected"] = select_execution(ex, plain, ref)
     torch.save(result.policy.state_dict(), ctx.out.path("policy.pt"))
     _curve_png(ctx.out.path("curve.png"), result.curve)
     ctx.out.info.update({"curve": [round(float(v), 4) for v in result.curve], "train_s": result.seconds,

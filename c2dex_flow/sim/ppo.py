@@ -116,3 +116,20 @@ def rollout(sim: BatchSim, ref: Reference, policy: torch.nn.Module | None, env_c
         return targets
 
     return record(sim, 0, ref.n_frames, drive)
+
+
+def tracking_error(ex: Executed, ref: Reference) -> float:
+    """Mean distance (m) of an execution's object from the object trajectory the policy was asked
+    to follow (the reconstruction, never the truth); inf for an invalid execution."""
+    if not ex.valid:
+        return float("inf")
+    return float(np.linalg.norm(ex.obj_transl - ref.obj_transl, axis=1).mean())
+
+
+def select_execution(refined: Executed, open_loop: Executed, ref: Reference) -> tuple[Executed, str]:
+    """The refined execution unless the open-loop one follows the reconstructed object trajectory
+    better (`tracking_error`): a residual policy trained for a few iterations can do worse than
+    no residual. Judged on the reconstruction only, so the choice uses no ground truth."""
+    if tracking_error(open_loop, ref) < tracking_error(refined, ref):
+        return open_loop, "open_loop"
+    return refined, "refined"
