@@ -3,7 +3,9 @@ robot trajectory retargeted from its true hand keypoints by `retarget_init`):
 
 - the residual `VecEnv`'s physics steps per second (`num_envs` copies, `threads` threads,
   zero actions, observations and rewards included) against raw `mujoco.rollout` of the same
-  model, the same copies and threads, open-loop (`vecenv_vs_rollout`, goal ≥ 0.7);
+  model, the same copies and threads, open-loop (`vecenv_vs_rollout`, goal ≥ 0.7). The raw
+  rollout runs the scene without the read-out sensors (`build_scene(sensors=False)`: the same
+  physics, no sensor work or sensor output), one call over all the timed steps;
 - `rl_refine` wall time per sequence at the default budget (pipeline.yaml `sim.env`,
   `sim.ppo`): training + the deterministic rollout (`rl_refine_s_per_seq`).
 
@@ -49,10 +51,8 @@ def _setup(seq: Path):
     parts = model.convex_decomposition(ConvexDecompositionConfig(**params["objects"]["convex"]))
     scene = SceneConfig(**params["sim"]["scene"])
     mj, index = build_scene(hand, parts, track.object.poses[0], track.gravity, scene)
-    return track, traj, mj, index, params
-
-
-SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    raw, _ = build_scene(hand, parts, track.object.poses[0], track.gravity, scene, sensors=False)
+    return track, traj, mj, raw, index, params
 
 
 def vecenv_rate(mj, index, ref, cfg: EnvConfig, frames: int) -> tuple[float, int, np.ndarray, np.ndarray]:
@@ -61,9 +61,7 @@ def vecenv_rate(mj, index, ref, cfg: EnvConfig, frames: int) -> tuple[float, int
     env = ResidualEnv(sim, ref, cfg)
     zeros = torch.zeros(cfg.num_envs, env.num_actions)
     env.step(zeros)
-    states = np.zeros((cfg.num_envs, mujoco.mj_stateSize(mj, SPEC)))
-    for e, d in enumerate(sim.datas):
-        mujoco.mj_getState(mj, d, states[e], SPEC)
+    states = sim.state.copy()
     first = env.frame.copy()
     start = time.perf_counter()
     for _ in range(frames):
@@ -75,7 +73,10 @@ def vecenv_rate(mj, index, ref, cfg: EnvConfig, frames: int) -> tuple[float, int
 
 def rollout_rate(mj, ref, cfg: EnvConfig, frames: int, substeps: int, states: np.ndarray,
                  first: np.ndarray) -> float:
-    """Raw `mujoco.rollout` from the same states through the same reference targets."""
+    """Raw `mujoco.rollout` of `mj` (the scene without read-out sensors) from the same states
+    through the same reference targets."""
+    if mj.nsensordata:
+        raise ValueError("bench_rl: the raw rollout's model should have no sensors")
     from scipy.spatial.transform import Rotation
 
     data = [mujoco.MjData(mj) for _ in range(cfg.threads)]
@@ -101,21 +102,26 @@ def main() -> None:
     ap.add_argument("--no-train", action="store_true", help="skip the rl_refine timing")
     args = ap.parse_args()
     torch.set_num_threads(1)
-    track, traj, mj, index, params = _setup(args.seq)
+    track, traj, mj, raw_mj, index, params = _setup(args.seq)
     env_cfg = EnvConfig(**params["sim"]["env"])
     ref = make_reference(traj, index, track.object.poses)
     vecs, raws = [], []
+    load = [round(x, 2) for x in os.getloadavg()]
     for _ in range(args.repeats):   # interleaved, medians: the cores are shared
         vec, substeps, states, first = vecenv_rate(mj, index, ref, env_cfg, args.frames)
         vecs.append(vec)
-        raws.append(rollout_rate(mj, ref, env_cfg, args.frames, substeps, states, first))
+        raw_mj.opt.timestep = mj.opt.timestep       # as BatchSim set it
+        raws.append(rollout_rate(raw_mj, ref, env_cfg, args.frames, substeps, states, first))
     vec, raw = float(np.median(vecs)), float(np.median(raws))
     result = {"seq": args.seq.name, "num_envs": env_cfg.num_envs, "threads": env_cfg.threads,
               "substeps_per_frame": substeps, "timestep_s": float(mj.opt.timestep),
               "vecenv_physics_steps_per_s": round(vec, 1), "rollout_physics_steps_per_s": round(raw, 1),
               "vecenv_vs_rollout": round(vec / raw, 3), "goal_vecenv_vs_rollout": 0.7,
               "vecenv_vs_rollout_each": [round(a / b, 3) for a, b in zip(vecs, raws, strict=True)],
-              "machine": {"cpus": os.cpu_count()}}
+              "vecenv_physics_steps_per_s_each": [round(a, 1) for a in vecs],
+              "rollout_physics_steps_per_s_each": [round(b, 1) for b in raws],
+              "machine": {"cpus": os.cpu_count(), "load_average_1_5_15_min_before": load,
+                          "load_average_1_5_15_min_after": [round(x, 2) for x in os.getloadavg()]}}
     if not args.no_train:
         ppo_p = params["sim"]["ppo"]
         ppo = PPOConfig(**{**ppo_p, "hidden": tuple(ppo_p["hidden"])})

@@ -1,10 +1,18 @@
 """N copies of one scene stepped in parallel, one `MjData` per copy. Used by open-loop replay
 (N = 1) and the RL env. Two steppers, identical physics:
 
-- `rollout` (default): one `mujoco.rollout` call per frame over all copies (its C++ thread
-  pool, `threads` threads, no Python per physics step), then each copy's final state is set
-  back into its `MjData` and `mj_forward` computes its contacts and sites;
+- `rollout` (default): one `mujoco.rollout` call per frame over all copies (a C++ thread
+  pool of `threads` threads owned by the sim, no Python per physics step, sensors disabled),
+  then a second one-step call from the copies' final states, with sensors, whose sensor
+  output (the forward pass at those states) gives the contact forces and fingertip sites
+  (`scene.py`'s read-out sensors). The copies' states stay in one (n, nstate) array; a copy's
+  `MjData` is only written on a reset or where the sensors cannot answer (no such sensors in
+  the model, more contacts than their slots, MuJoCo resetting the forward step): there its
+  state is set back and `mj_forward` computes the same quantities;
 - `threads`: a Python thread pool over the copies calling `mj_step` (which releases the GIL).
+
+The readers (`object_pose`, `wrist_pose`, `joints`, `tips`, `object_velocity`) are
+vectorised over the state array, computed once per frame and returned read-only.
 
 A frame of the trajectory is `substeps` physics steps with constant servo targets and a
 constant mocap (wrist) target; `frame_dt = substeps · timestep = 1 / fps` exactly (the
@@ -25,7 +33,7 @@ import mujoco
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .scene import SceneConfig, SceneIndex
+from .scene import FINGERS, SceneConfig, SceneIndex
 
 
 @dataclass
@@ -62,15 +70,82 @@ def make_reference(traj, index: SceneIndex, obj_poses: np.ndarray, start: np.nda
                      None if start is None else np.asarray(start, np.float64))
 
 
+_EYE = np.eye(3)
+_ORTHO_TOL = 1e-12 + 1e-5 * _EYE   # scipy's orthogonality test: isclose(R Rᵀ, I, atol=1e-12)
+
+
+def rotation_of(R: np.ndarray) -> Rotation:
+    """`Rotation.from_matrix(R)` of a stack (n, 3, 3), bit-identical, with less per-call
+    overhead: scipy's own determinant and orthogonality tests and SVD projection of the
+    matrices failing the latter, then its conversion of valid matrices."""
+    R = np.asarray(R, np.float64)
+    if R.ndim != 3 or not np.isfinite(R).all() or (np.linalg.det(R) <= 0).any():
+        return Rotation.from_matrix(R)          # scipy's errors and edge cases
+    ok = (np.abs(R @ np.swapaxes(R, 1, 2) - _EYE) <= _ORTHO_TOL).all(axis=(1, 2))
+    if not ok.all():
+        R = R.copy()
+        U, _, Vt = np.linalg.svd(R[~ok], full_matrices=False)
+        R[~ok] = U @ Vt
+    return Rotation.from_matrix(R, assume_valid=True)
+
+
 def _quats(R: np.ndarray) -> np.ndarray:
     """(…, 3, 3) → (…, 4) wxyz."""
-    xyzw = Rotation.from_matrix(R.reshape(-1, 3, 3)).as_quat()
+    xyzw = rotation_of(R.reshape(-1, 3, 3)).as_quat()
     return xyzw[:, [3, 0, 1, 2]].reshape(*R.shape[:-2], 4)
 
 
 def _mats(q: np.ndarray) -> np.ndarray:
     """(…, 4) wxyz → (…, 3, 3)."""
     return Rotation.from_quat(q.reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix().reshape(*q.shape[:-1], 3, 3)
+
+
+class _Sensors:
+    """Addresses of the read-out sensors (scene.py) in `sensordata`, or `ok` False where the
+    model lacks them or they would not reproduce `BatchSim._contacts`."""
+
+    def __init__(self, model: mujoco.MjModel, index: SceneIndex):
+        self.ok = False
+
+        def find(name: str) -> int:
+            return mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, name)
+
+        hand = find("c2dex_hand")
+        tip_sites = [int(s) for s in index.tip_sites]
+        tip_bodies = [int(model.site_bodyid[s]) for s in tip_sites if s >= 0]
+        if hand < 0 or len(set(tip_bodies)) != len(tip_bodies):
+            return
+        in_hand = np.zeros(model.nbody, bool)       # the sensor's subtree = the index's hand geoms?
+        for b in range(1, model.nbody):
+            a = b
+            while a != 0 and a != index.base_body:
+                a = model.body_parentid[a]
+            in_hand[b] = a == index.base_body
+        if set(np.flatnonzero(in_hand[model.geom_bodyid]).tolist()) != set(index.hand_geoms.tolist()):
+            return
+        self.hand = self._slots(model, hand)
+        self.tips: list[tuple[int, int, int]] = []    # (finger, contact slots address, count)
+        self.kp: list[tuple[int, int]] = []           # (finger, framepos address)
+        for f, s in enumerate(tip_sites):
+            if s < 0:
+                continue
+            tip, kp = find(f"c2dex_tip_{FINGERS[f]}"), find(f"c2dex_kp_{FINGERS[f]}")
+            if tip < 0 or kp < 0 or model.sensor_objid[kp] != s:
+                return
+            self.tips.append((f, *self._slots(model, tip)))
+            self.kp.append((f, int(model.sensor_adr[kp])))
+        self.ok = True
+
+    @staticmethod
+    def _slots(model: mujoco.MjModel, sid: int) -> tuple[int, int]:
+        """(address, slots) of a contact sensor reporting "found force" (4 values a slot)."""
+        fields = ((1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND))
+                  | (1 << int(mujoco.mjtConDataField.mjCONDATA_FORCE)))
+        if (model.sensor_type[sid] != mujoco.mjtSensor.mjSENS_CONTACT
+                or model.sensor_intprm[sid, 0] != fields or model.sensor_intprm[sid, 1] != 0):
+            raise ValueError(f"scene: sensor {model.sensor(sid).name} is not a 'found force' contact "
+                             "sensor without reduction")
+        return int(model.sensor_adr[sid]), int(model.sensor_dim[sid]) // 4
 
 
 class BatchSim:
@@ -80,6 +155,8 @@ class BatchSim:
                  threads: int = 1, cfg: SceneConfig | None = None, stepper: str = "rollout"):
         if stepper not in ("rollout", "threads"):
             raise ValueError(f"stepper must be 'rollout' or 'threads', got {stepper!r}")
+        from mujoco import rollout
+
         self.stepper = stepper
         self.cfg = cfg or SceneConfig()
         self.model, self.index, self.n = model, index, n
@@ -87,13 +164,24 @@ class BatchSim:
         model.opt.timestep = 1.0 / (fps * self.substeps)
         self.datas = [mujoco.MjData(model) for _ in range(n)]
         self.threads = max(1, min(threads, n))
-        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        self._pool = ThreadPoolExecutor(self.threads) if self.threads > 1 and stepper == "threads" else None
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         self._cspec = (mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_MOCAP_POS
                        | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
         self._nstate = mujoco.mj_stateSize(model, self._spec)
-        n_threads = self.threads if stepper == "rollout" else 0
-        self._thread_datas = [mujoco.MjData(model) for _ in range(n_threads)]
+        self.state = np.zeros((n, self._nstate))  # FULLPHYSICS state of every copy (read-only outside)
+        for e, d in enumerate(self.datas):
+            mujoco.mj_getState(model, d, self.state[e], self._spec)
+        self._tips = np.full((n, 5, 3), np.nan)   # fingertip sites after the last frame
+        self._tips[:, index.tip_sites >= 0] = 0.0
+        self._cache: dict[str, tuple] = {}
+        self._rollout_pool = None
+        self._thread_datas: list[mujoco.MjData] = []
+        if stepper == "rollout":
+            pooled = self.threads > 1
+            self._rollout_pool = rollout.Rollout(nthread=self.threads if pooled else 0)
+            self._thread_datas = [mujoco.MjData(model) for _ in range(self.threads if pooled else 1)]
+        self._sensors = _Sensors(model, index)
         self._chunks = [list(range(i, n, self.threads)) for i in range(self.threads)]
         self.diverged = np.zeros(n, bool)
         self.force = np.zeros(n)          # total hand → object normal force after the last frame, N
@@ -108,11 +196,15 @@ class BatchSim:
             if s >= 0:
                 self._tip_of_body[model.site_bodyid[s]] = f
         self._jnt_qpos = {model.joint(n_).name: int(model.joint(n_).qposadr[0]) for n_ in range(model.njnt)}
+        self._ctrl_qpos = np.array([self._jnt_qpos[j] for j in index.ctrl_joints], int)
 
     def close(self) -> None:
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
+        if self._rollout_pool is not None:
+            self._rollout_pool.close()
+            self._rollout_pool = None
 
     # ------------------------------------------------------------------ state
     def reset(self, envs, ref: Reference, frames) -> None:
@@ -120,31 +212,49 @@ class BatchSim:
         trajectory, object at its true pose with its finite-difference velocity, at rest
         otherwise."""
         m, idx = self.model, self.index
-        for e, k in zip(envs, frames, strict=True):
+        envs, frames = list(envs), list(frames)
+        if len(envs) != len(frames):
+            raise ValueError(f"reset: {len(envs)} copies but {len(frames)} frames")
+        if not envs:
+            return
+        ks = np.asarray(frames, int)
+        obj_rot, obj_transl = ref.obj_rot[ks].copy(), ref.obj_transl[ks].copy()
+        if ref.start is not None:                   # frame 0: the object's true initial pose
+            obj_rot[ks == 0], obj_transl[ks == 0] = ref.start[:3, :3], ref.start[:3, 3]
+        wrist_q, obj_q = _quats(ref.wrist_rot[ks]), _quats(obj_rot)
+        moving = (ks + 1 > 0) & (ks + 1 < ref.n_frames)
+        k1 = np.minimum(ks + 1, ref.n_frames - 1)
+        rel = np.stack([ref.obj_rot[k].T @ ref.obj_rot[j] for k, j in zip(ks, k1, strict=True)])
+        spin = rotation_of(rel).as_rotvec() * ref.fps
+        cols = [(i, self._jnt_qpos[name]) for i, name in enumerate(ref.full_names) if name in self._jnt_qpos]
+        src, dst = np.array([c[0] for c in cols], int), np.array([c[1] for c in cols], int)
+        for i, (e, k) in enumerate(zip(envs, frames, strict=True)):
             d = self.datas[e]
             mujoco.mj_resetData(m, d)
-            for name, v in zip(ref.full_names, ref.q_full[k], strict=True):
-                if name in self._jnt_qpos:
-                    d.qpos[self._jnt_qpos[name]] = v
+            d.qpos[dst] = ref.q_full[k, src]
             d.qpos[idx.base_qpos:idx.base_qpos + 3] = ref.wrist_transl[k]
-            d.qpos[idx.base_qpos + 3:idx.base_qpos + 7] = _quats(ref.wrist_rot[k])
-            if k == 0 and ref.start is not None:
-                rot, transl = ref.start[:3, :3], ref.start[:3, 3]
-            else:
-                rot, transl = ref.obj_rot[k], ref.obj_transl[k]
-            d.qpos[idx.object_qpos:idx.object_qpos + 3] = transl
-            d.qpos[idx.object_qpos + 3:idx.object_qpos + 7] = _quats(rot)
-            if 0 < k + 1 < ref.n_frames:
+            d.qpos[idx.base_qpos + 3:idx.base_qpos + 7] = wrist_q[i]
+            d.qpos[idx.object_qpos:idx.object_qpos + 3] = obj_transl[i]
+            d.qpos[idx.object_qpos + 3:idx.object_qpos + 7] = obj_q[i]
+            if moving[i]:
                 v = idx.object_dof
                 d.qvel[v:v + 3] = (ref.obj_transl[k + 1] - ref.obj_transl[k]) * ref.fps
-                rel = ref.obj_rot[k].T @ ref.obj_rot[k + 1]
-                d.qvel[v + 3:v + 6] = Rotation.from_matrix(rel).as_rotvec() * ref.fps
+                d.qvel[v + 3:v + 6] = spin[i]
             d.mocap_pos[0] = ref.wrist_transl[k]
-            d.mocap_quat[0] = _quats(ref.wrist_rot[k])
+            d.mocap_quat[0] = wrist_q[i]
             d.ctrl[:] = ref.ctrl[k]
             mujoco.mj_forward(m, d)
+            mujoco.mj_getState(m, d, self.state[e], self._spec)
+            self._read_sites(e)
             self.diverged[e] = False
             self.force[e], self.n_contacts[e], self.tip_force[e] = 0.0, 0, 0.0
+        self._cache.clear()
+
+    def _read_sites(self, e: int) -> None:
+        d = self.datas[e]
+        for f, s in enumerate(self.index.tip_sites):
+            if s >= 0:
+                self._tips[e, f] = d.site_xpos[s]
 
     # ------------------------------------------------------------------ stepping
     def _run(self, envs, ctrl, mpos, mquat) -> None:
@@ -161,45 +271,94 @@ class BatchSim:
             for _ in range(self.substeps):
                 mujoco.mj_step(m, d)
             self._contacts(e)
+            mujoco.mj_getState(m, d, self.state[e], self._spec)
+            self._read_sites(e)
             if (d.warning[bad].number != before or not np.isfinite(d.qpos).all()
                     or not np.isfinite(d.qvel).all() or np.abs(d.qvel).max() > self.cfg.max_speed):
                 self.diverged[e] = True
 
-    def _rollout(self, ctrl, mpos, mquat) -> None:
-        from mujoco import rollout
-
+    def _roll(self, init: np.ndarray, control: np.ndarray, nstep: int, sensors: bool
+              ) -> tuple[np.ndarray, np.ndarray | None]:
+        """`mujoco.rollout` of `nstep` steps from `init` (k, nstate) with constant `control`
+        (k, ncontrol) on the sim's own pool: (states (k, nstep, nstate), sensordata or None)."""
         m = self.model
-        init = np.empty((self.n, self._nstate))
-        for e, d in enumerate(self.datas):
-            mujoco.mj_getState(m, d, init[e], self._spec)
-        control = np.concatenate([ctrl, mpos, mquat], axis=1)[:, None, :]
-        state, _ = rollout.rollout(m, self._thread_datas, init, control, control_spec=self._cspec,
-                                   nstep=self.substeps, persistent_pool=self.threads > 1)
+        k = len(init)
+        control = np.ascontiguousarray(np.broadcast_to(control[:, None], (k, nstep, control.shape[1])))
+        state = np.empty((k, nstep, self._nstate))
+        sens = np.empty((k, nstep, m.nsensordata)) if sensors else None
+        prev = m.opt.disableflags
+        flag = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+        m.opt.disableflags = (prev & ~flag) if sensors else (prev | flag)
+        try:
+            self._rollout_pool.rollout([m] * k, self._thread_datas, np.ascontiguousarray(init), control,
+                                       control_spec=self._cspec, skip_checks=True, nstep=nstep,
+                                       state=state, sensordata=sens)
+        finally:
+            m.opt.disableflags = prev
+        return state, sens
+
+    def _rollout(self, ctrl, mpos, mquat) -> None:
+        m = self.model
+        init = self.state
+        control = np.concatenate([ctrl, mpos, mquat], axis=1)
+        state, _ = self._roll(init, control, self.substeps, sensors=False)
         nq, nv = m.nq, m.nv
         times = np.concatenate([init[:, :1], state[:, :, 0]], axis=1)
         with np.errstate(invalid="ignore"):
             bad = (~np.isfinite(state).all(axis=(1, 2)) | (np.diff(times, axis=1) <= 0).any(axis=1)
                    | ~(np.abs(state[:, :, 1 + nq:1 + nq + nv]).max(axis=(1, 2)) <= self.cfg.max_speed))
         self.diverged |= bad
-        if self._pool is None:
-            self._settle(range(self.n), state, ctrl, mpos, mquat)
-        else:
-            list(self._pool.map(lambda ch: self._settle(ch, state, ctrl, mpos, mquat), self._chunks))
+        live = np.flatnonzero(~self.diverged)
+        self.state[live] = state[live, -1]
+        self._cache.clear()
+        if len(live) == 0:
+            return
+        if not self._sensors.ok:
+            self._settle(live, ctrl, mpos, mquat)
+            return
+        after, sens = self._roll(self.state[live], control[live], 1, sensors=True)
+        rest = self._read_sensors(live, sens[:, 0], self.state[live, 0], after[:, 0, 0])
+        if len(rest):
+            self._settle(rest, ctrl, mpos, mquat)
 
-    def _settle(self, envs, state, ctrl, mpos, mquat) -> None:
-        """Copies `envs` take their rollout's last state; contacts and sites recomputed."""
+    def _read_sensors(self, envs: np.ndarray, sens: np.ndarray, t0: np.ndarray, t1: np.ndarray
+                      ) -> np.ndarray:
+        """Contact forces and fingertip sites of copies `envs` from their forward pass's sensor
+        data (k, nsensordata); the copies the sensors cannot answer for are returned."""
+        S = self._sensors
+        k = len(envs)
+        adr, slots = S.hand
+        hand = sens[:, adr:adr + 4 * slots].reshape(k, slots, 4)
+        found = hand[:, 0, 0].astype(int)
+        fn = np.abs(hand[:, :, 1])
+        tips = np.zeros((k, 5))
+        over = (found > slots) | ~(t1 > t0) | ~np.isfinite(sens).all(axis=1)
+        for f, a, sl in S.tips:
+            tip = sens[:, a:a + 4 * sl].reshape(k, sl, 4)
+            n_tip = tip[:, 0, 0].astype(int)
+            over |= n_tip > sl
+            for j in range(int(n_tip.max(initial=0))):
+                tips[:, f] += np.abs(tip[:, j, 1])
+        for f, a in S.kp:
+            self._tips[envs, f] = sens[:, a:a + 3]
+        for i, e in enumerate(envs):
+            self.force[e] = fn[i, :found[i]].sum() if found[i] else 0.0
+        self.n_contacts[envs] = found
+        self.tip_force[envs] = tips
+        return envs[over]
+
+    def _settle(self, envs, ctrl, mpos, mquat) -> None:
+        """Copies `envs`' `MjData` take their states; contacts and sites from `mj_forward`."""
         m = self.model
         for e in envs:
             d = self.datas[e]
-            if self.diverged[e]:
-                continue
-            s = state[e]
-            mujoco.mj_setState(m, d, s[-1], self._spec)
+            mujoco.mj_setState(m, d, self.state[e], self._spec)
             d.ctrl[:] = ctrl[e]
             d.mocap_pos[0] = mpos[e]
             d.mocap_quat[0] = mquat[e]
             mujoco.mj_forward(m, d)
             self._contacts(e)
+            self._read_sites(e)
 
     def _contacts(self, e: int) -> None:
         """Hand–object normal forces of copy `e` (vectorised over its contacts; with elliptic
@@ -232,40 +391,48 @@ class BatchSim:
             self._run(range(self.n), ctrl, mpos, mquat)
         else:
             list(self._pool.map(lambda ch: self._run(ch, ctrl, mpos, mquat), self._chunks))
+        self._cache.clear()
 
     # ------------------------------------------------------------------ reading
+    def _cached(self, key: str, compute) -> tuple:
+        """`compute()`'s arrays, once per frame, read-only."""
+        if key not in self._cache:
+            out = compute()
+            for x in out:
+                x.flags.writeable = False
+            self._cache[key] = out
+        return self._cache[key]
+
+    def _qpos(self, a: int, k: int) -> np.ndarray:
+        return self.state[:, 1 + a:1 + a + k]
+
     def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """(n, 3, 3), (n, 3): object → world of every copy (NaN where diverged)."""
-        a = self.index.object_qpos
-        q = np.array([d.qpos[a:a + 7] for d in self.datas])
-        rot, t = _mats(_safe_quat(q[:, 3:])), q[:, :3].copy()
-        rot[self.diverged], t[self.diverged] = np.nan, np.nan
-        return rot, t
+        def compute():
+            q = self._qpos(self.index.object_qpos, 7)
+            rot, t = _mats(_safe_quat(q[:, 3:])), q[:, :3].copy()
+            rot[self.diverged], t[self.diverged] = np.nan, np.nan
+            return rot, t
+        return self._cached("object_pose", compute)
 
     def object_velocity(self) -> np.ndarray:
         """(n, 6) linear (world) and angular (body) velocity of the object."""
-        a = self.index.object_dof
-        return np.array([d.qvel[a:a + 6] for d in self.datas])
+        a = 1 + self.model.nq + self.index.object_dof
+        return self._cached("object_velocity", lambda: (self.state[:, a:a + 6].copy(),))[0]
 
     def wrist_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        a = self.index.base_qpos
-        q = np.array([d.qpos[a:a + 7] for d in self.datas])
-        return _mats(_safe_quat(q[:, 3:])), q[:, :3].copy()
+        def compute():
+            q = self._qpos(self.index.base_qpos, 7)
+            return _mats(_safe_quat(q[:, 3:])), q[:, :3].copy()
+        return self._cached("wrist_pose", compute)
 
     def joints(self) -> np.ndarray:
         """(n, nu) measured positions of the actuated joints, in actuator order."""
-        adr = [self._jnt_qpos[n] for n in self.index.ctrl_joints]
-        return np.array([d.qpos[adr] for d in self.datas])
+        return self._cached("joints", lambda: (self.state[:, 1 + self._ctrl_qpos],))[0]
 
     def tips(self) -> np.ndarray:
         """(n, 5, 3) fingertip keypoint positions (NaN for a hand without that site)."""
-        sites = self.index.tip_sites
-        out = np.full((self.n, 5, 3), np.nan)
-        for e, d in enumerate(self.datas):
-            for f, s in enumerate(sites):
-                if s >= 0:
-                    out[e, f] = d.site_xpos[s]
-        return out
+        return self._cached("tips", lambda: (self._tips.copy(),))[0]
 
 
 def _safe_quat(q: np.ndarray) -> np.ndarray:

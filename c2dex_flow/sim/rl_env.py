@@ -36,7 +36,7 @@ except ImportError:  # rsl-rl-lib (with tensordict) is the `rl` extra; replay wo
     VecEnv = object  # type: ignore[misc,assignment]
     TensorDict = None  # type: ignore[misc,assignment]
 
-from .batch import BatchSim, Reference
+from .batch import BatchSim, Reference, rotation_of
 
 TIP_WEIGHTS = np.array([0.9, 0.8, 0.75, 0.6, 0.6])
 TIP_KERNELS = np.array([100.0, 90.0, 80.0, 60.0, 60.0])
@@ -189,9 +189,9 @@ class ResidualEnv(VecEnv):
         wrot, wtr = sim.wrist_pose()
         vel = sim.object_velocity()
         rel_tips = (sim.tips() - otr[:, None]).reshape(self.num_envs, -1)
-        w_rotvec = Rotation.from_matrix(np.einsum("nji,njk->nik", ref.wrist_rot[k], wrot)).as_rotvec()
+        w_rotvec = rotation_of(np.einsum("nji,njk->nik", ref.wrist_rot[k], wrot)).as_rotvec()
         o_rel = np.einsum("nji,njk->nik", ref.obj_rot[k], np.nan_to_num(orot))
-        o_rotvec = Rotation.from_matrix(o_rel + 1e-12 * np.eye(3)).as_rotvec()
+        o_rotvec = rotation_of(o_rel + 1e-12 * np.eye(3)).as_rotvec()
         parts = [(k / (ref.n_frames - 1))[:, None], q - ref.ctrl[k], ref.ctrl[kn] - q,
                  10 * (wtr - ref.wrist_transl[k]), w_rotvec, 10 * (otr - wtr),
                  10 * (otr - ref.obj_transl[k]), 10 * (ref.obj_transl[kn] - otr), o_rotvec,

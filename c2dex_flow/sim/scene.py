@@ -25,6 +25,12 @@ Contact and solver settings (`SceneConfig`, documented in docs/sim.md):
   solref time constant 0.01 s (mjcf_write's);
 - hand self-collision as the hand's MJCF declares it (the generated MJCF excludes the
   pairs the description does not list).
+
+Read-out sensors (`sensors=True`, no effect on the physics; `BatchSim` reads them from
+`mujoco.rollout`'s sensor output instead of a per-copy `mj_forward`): `c2dex_hand` (contact:
+the hand's subtree vs the object, `CONTACT_SLOTS` contacts of "found force"), `c2dex_tip_<f>`
+(contact: fingertip link of finger f vs the object, `TIP_SLOTS` contacts), `c2dex_kp_<f>`
+(framepos of the fingertip keypoint site), f = thumb … little where the hand has that site.
 """
 
 from __future__ import annotations
@@ -36,6 +42,9 @@ import numpy as np
 import trimesh
 
 GRAVITY = 9.81  # m/s²
+FINGERS = ("thumb", "index", "middle", "ring", "little")
+CONTACT_SLOTS = 32  # hand–object contacts a `c2dex_hand` sensor reports (more: BatchSim's mj_forward)
+TIP_SLOTS = 16      # per fingertip link
 
 
 @dataclass(frozen=True)
@@ -98,10 +107,30 @@ def hand_mjcf(hand, cfg: SceneConfig) -> str:
     return hand.mjcf(root="mocap")
 
 
+def _add_sensors(root: ET.Element, hand_root: str) -> None:
+    """The read-out sensors (see module) for the hand whose base body is `hand_root`."""
+    tip_body: dict[str, str] = {}
+    for body in root.iter("body"):
+        for site in body.findall("site"):
+            for f in FINGERS:
+                if site.get("name") == f"kp_{f}_tip" and body.get("name"):
+                    tip_body[f] = body.get("name")
+    sensor = root.find("sensor")
+    if sensor is None:
+        sensor = ET.SubElement(root, "sensor")
+    ET.SubElement(sensor, "contact", name="c2dex_hand", subtree1=hand_root, body2="object",
+                  data="found force", reduce="none", num=str(CONTACT_SLOTS))
+    for f, body in tip_body.items():
+        ET.SubElement(sensor, "contact", name=f"c2dex_tip_{f}", body1=body, body2="object",
+                      data="found force", reduce="none", num=str(TIP_SLOTS))
+        ET.SubElement(sensor, "framepos", name=f"c2dex_kp_{f}", objtype="site", objname=f"kp_{f}_tip")
+
+
 def scene_xml(hand, parts: list[trimesh.Trimesh], pose0: np.ndarray, gravity_dir: np.ndarray,
-              cfg: SceneConfig) -> str:
+              cfg: SceneConfig, sensors: bool = True) -> str:
     """MJCF text of the scene: `hand` (a RobotHand), object `parts` in the object frame at
-    `pose0` (4, 4) object → world, `gravity_dir` (3,) in that world."""
+    `pose0` (4, 4) object → world, `gravity_dir` (3,) in that world; `sensors`: the read-out
+    sensors (see module)."""
     if not parts:
         raise ValueError("scene: the object has no convex parts")
     if not np.isfinite(pose0).all():
@@ -136,6 +165,8 @@ def scene_xml(hand, parts: list[trimesh.Trimesh], pose0: np.ndarray, gravity_dir
         ET.SubElement(world, "geom", name="table", type="plane", size="0 0 0.01", pos=_floats(point),
                       quat=_floats(_plane_quat(normal)), friction=f"{cfg.table_friction:.9g} 0.005 0.0001",
                       condim="3", priority="1", contype="1", conaffinity="1", rgba="0.5 0.5 0.5 1")
+    if sensors:
+        _add_sensors(root, hand.description.root)
     return ET.tostring(root, encoding="unicode")
 
 
@@ -174,7 +205,7 @@ class SceneIndex:
         hand_bodies = {i for i in range(model.nbody) if i != obj_body and i != 0
                        and model.body_mocapid[i] < 0}
         tips = []
-        for f in ("thumb", "index", "middle", "ring", "little"):
+        for f in FINGERS:
             sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"kp_{f}_tip")
             tips.append(sid)
         return cls(ctrl, int(base_j.qposadr[0]), int(base_j.dofadr[0]), int(obj_j.qposadr[0]),
@@ -185,10 +216,10 @@ class SceneIndex:
 
 
 def build_scene(hand, parts: list[trimesh.Trimesh], pose0: np.ndarray, gravity_dir: np.ndarray,
-                cfg: SceneConfig | None = None):
+                cfg: SceneConfig | None = None, sensors: bool = True):
     """(MjModel, SceneIndex) of the scene (see `scene_xml`)."""
     import mujoco
 
     cfg = cfg or SceneConfig()
-    model = mujoco.MjModel.from_xml_string(scene_xml(hand, parts, pose0, gravity_dir, cfg))
+    model = mujoco.MjModel.from_xml_string(scene_xml(hand, parts, pose0, gravity_dir, cfg, sensors))
     return model, SceneIndex.of(model, hand)
