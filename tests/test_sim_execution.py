@@ -127,3 +127,33 @@ def test_vecenv_runs_real_ppo_iterations_and_a_fixed_seed_repeats(hand):
     res2, ex2, _ = _train(hand, seed=3)
     assert res2.curve == res.curve
     assert np.array_equal(ex2.obj_transl, ex.obj_transl) and np.array_equal(ex2.q, ex.q)
+
+
+@pytest.mark.parametrize("slots", [None, 1])
+def test_sensor_readout_is_the_mj_forward_readout(hand, monkeypatch, slots):
+    """Contact forces and sites from the rollout's sensor output (scene read-out sensors) equal
+    the per-copy `mj_forward` ones bit for bit; with too few sensor slots (slots=1) the copies
+    that overflow fall back to `mj_forward`, again bit for bit."""
+    if slots is not None:
+        monkeypatch.setattr("c2dex_flow.sim.scene.CONTACT_SLOTS", slots)
+        monkeypatch.setattr("c2dex_flow.sim.scene.TIP_SLOTS", slots)
+    traj, obj, g = palm_carry(hand, T=30)
+    runs = {}
+    for sensors in (True, False):
+        model, index = build_scene(hand, cube(), obj[0], g, SceneConfig(table=False), sensors=sensors)
+        assert (model.nsensordata > 0) == sensors
+        ref = make_reference(traj, index, obj)
+        ex = replay(BatchSim(model, index, FPS), ref)
+        sim = BatchSim(model, index, FPS, n=4, threads=2)
+        env = ResidualEnv(sim, ref, EnvConfig(num_envs=4, threads=2))
+        gen = torch.Generator().manual_seed(0)
+        steps = [env.step(0.5 * torch.randn(4, env.num_actions, generator=gen)) for _ in range(12)]
+        sim.close()
+        runs[sensors] = ex, steps
+    (ex, steps), (ex0, steps0) = runs[True], runs[False]
+    assert (ex.n_contacts[1:] > 0).mean() > 0.9
+    for name in ("obj_transl", "obj_rot", "q", "force", "n_contacts", "tip_force"):
+        assert np.array_equal(getattr(ex, name), getattr(ex0, name)), name
+    for (obs, rew, done, _), (obs0, rew0, done0, _) in zip(steps, steps0, strict=True):
+        assert torch.equal(obs["policy"], obs0["policy"])
+        assert torch.equal(rew, rew0) and torch.equal(done, done0)

@@ -243,7 +243,7 @@ class BatchSim:
             d.mocap_pos[0] = ref.wrist_transl[k]
             d.mocap_quat[0] = wrist_q[i]
             d.ctrl[:] = ref.ctrl[k]
-            mujoco.mj_forward(m, d)
+            mujoco.mj_kinematics(m, d)              # the sites; forces read 0 until the first frame
             mujoco.mj_getState(m, d, self.state[e], self._spec)
             self._read_sites(e)
             self.diverged[e] = False
