@@ -173,14 +173,21 @@ class BatchSim:
         for e, d in enumerate(self.datas):
             mujoco.mj_getState(model, d, self.state[e], self._spec)
         self._tips = np.full((n, 5, 3), np.nan)   # fingertip sites after the last frame
-        self._tips[:, index.tip_sites >= 0] = 0.0
+        self._has_tip = np.asarray(index.tip_sites) >= 0
+        self._tip_sites = np.asarray(index.tip_sites)[self._has_tip]
+        self._tips[:, self._has_tip] = 0.0
         self._cache: dict[str, tuple] = {}
+        self._ref_states: tuple[Reference, tuple[np.ndarray, ...]] | None = None
         self._rollout_pool = None
         self._thread_datas: list[mujoco.MjData] = []
+        self._fwd_pool = None
         if stepper == "rollout":
             pooled = self.threads > 1
             self._rollout_pool = rollout.Rollout(nthread=self.threads if pooled else 0)
             self._thread_datas = [mujoco.MjData(model) for _ in range(self.threads if pooled else 1)]
+            # the one-step forward pass runs in the calling thread: no second pool round trip
+            self._fwd_pool = rollout.Rollout(nthread=0) if pooled else self._rollout_pool
+            self._fwd_datas = [mujoco.MjData(model)] if pooled else self._thread_datas
         self._sensors = _Sensors(model, index)
         self._chunks = [list(range(i, n, self.threads)) for i in range(self.threads)]
         self.diverged = np.zeros(n, bool)
@@ -202,46 +209,60 @@ class BatchSim:
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
-        if self._rollout_pool is not None:
-            self._rollout_pool.close()
-            self._rollout_pool = None
+        for pool in {id(p): p for p in (self._rollout_pool, self._fwd_pool) if p is not None}.values():
+            pool.close()
+        self._rollout_pool = self._fwd_pool = None
 
     # ------------------------------------------------------------------ state
+    def _reference_states(self, ref: Reference) -> tuple[np.ndarray, ...]:
+        """(qpos (T, nq), qvel (T, nv), wrist quaternions (T, 4)) of the reference states of
+        every frame of `ref` (see `reset`), computed once per `Reference` (a record: not to be
+        changed once a sim was reset to it)."""
+        if self._ref_states is not None and self._ref_states[0] is ref:
+            return self._ref_states[1]
+        m, idx = self.model, self.index
+        T = ref.n_frames
+        ks = np.arange(T)
+        obj_rot, obj_transl = ref.obj_rot.copy(), ref.obj_transl.copy()
+        if ref.start is not None:                   # frame 0: the object's true initial pose
+            obj_rot[0], obj_transl[0] = ref.start[:3, :3], ref.start[:3, 3]
+        wrist_q, obj_q = _quats(ref.wrist_rot), _quats(obj_rot)
+        k1 = np.minimum(ks + 1, T - 1)
+        rel = np.stack([ref.obj_rot[k].T @ ref.obj_rot[j] for k, j in zip(ks, k1, strict=True)])
+        spin = rotation_of(rel).as_rotvec() * ref.fps
+        cols = [(i, self._jnt_qpos[name]) for i, name in enumerate(ref.full_names) if name in self._jnt_qpos]
+        src, dst = np.array([c[0] for c in cols], int), np.array([c[1] for c in cols], int)
+        qpos = np.tile(m.qpos0, (T, 1))
+        qpos[:, dst] = ref.q_full[:, src]
+        qpos[:, idx.base_qpos:idx.base_qpos + 3] = ref.wrist_transl
+        qpos[:, idx.base_qpos + 3:idx.base_qpos + 7] = wrist_q
+        qpos[:, idx.object_qpos:idx.object_qpos + 3] = obj_transl
+        qpos[:, idx.object_qpos + 3:idx.object_qpos + 7] = obj_q
+        qvel = np.zeros((T, m.nv))
+        v = idx.object_dof
+        qvel[:-1, v:v + 3] = (ref.obj_transl[1:] - ref.obj_transl[:-1]) * ref.fps
+        qvel[:-1, v + 3:v + 6] = spin[:-1]
+        self._ref_states = (ref, (qpos, qvel, wrist_q))
+        return qpos, qvel, wrist_q
+
     def reset(self, envs, ref: Reference, frames) -> None:
         """Put copies `envs` in the reference state of `frames`: hand joints and wrist from the
         trajectory, object at its true pose with its finite-difference velocity, at rest
         otherwise."""
-        m, idx = self.model, self.index
+        m = self.model
         envs, frames = list(envs), list(frames)
         if len(envs) != len(frames):
             raise ValueError(f"reset: {len(envs)} copies but {len(frames)} frames")
         if not envs:
             return
-        ks = np.asarray(frames, int)
-        obj_rot, obj_transl = ref.obj_rot[ks].copy(), ref.obj_transl[ks].copy()
-        if ref.start is not None:                   # frame 0: the object's true initial pose
-            obj_rot[ks == 0], obj_transl[ks == 0] = ref.start[:3, :3], ref.start[:3, 3]
-        wrist_q, obj_q = _quats(ref.wrist_rot[ks]), _quats(obj_rot)
-        moving = (ks + 1 > 0) & (ks + 1 < ref.n_frames)
-        k1 = np.minimum(ks + 1, ref.n_frames - 1)
-        rel = np.stack([ref.obj_rot[k].T @ ref.obj_rot[j] for k, j in zip(ks, k1, strict=True)])
-        spin = rotation_of(rel).as_rotvec() * ref.fps
-        cols = [(i, self._jnt_qpos[name]) for i, name in enumerate(ref.full_names) if name in self._jnt_qpos]
-        src, dst = np.array([c[0] for c in cols], int), np.array([c[1] for c in cols], int)
-        for i, (e, k) in enumerate(zip(envs, frames, strict=True)):
+        qpos, qvel, wrist_q = self._reference_states(ref)
+        for e, k in zip(envs, frames, strict=True):
             d = self.datas[e]
             mujoco.mj_resetData(m, d)
-            d.qpos[dst] = ref.q_full[k, src]
-            d.qpos[idx.base_qpos:idx.base_qpos + 3] = ref.wrist_transl[k]
-            d.qpos[idx.base_qpos + 3:idx.base_qpos + 7] = wrist_q[i]
-            d.qpos[idx.object_qpos:idx.object_qpos + 3] = obj_transl[i]
-            d.qpos[idx.object_qpos + 3:idx.object_qpos + 7] = obj_q[i]
-            if moving[i]:
-                v = idx.object_dof
-                d.qvel[v:v + 3] = (ref.obj_transl[k + 1] - ref.obj_transl[k]) * ref.fps
-                d.qvel[v + 3:v + 6] = spin[i]
+            d.qpos[:] = qpos[k]
+            d.qvel[:] = qvel[k]
             d.mocap_pos[0] = ref.wrist_transl[k]
-            d.mocap_quat[0] = wrist_q[i]
+            d.mocap_quat[0] = wrist_q[k]
             d.ctrl[:] = ref.ctrl[k]
             mujoco.mj_kinematics(m, d)              # the sites; forces read 0 until the first frame
             mujoco.mj_getState(m, d, self.state[e], self._spec)
@@ -251,10 +272,7 @@ class BatchSim:
         self._cache.clear()
 
     def _read_sites(self, e: int) -> None:
-        d = self.datas[e]
-        for f, s in enumerate(self.index.tip_sites):
-            if s >= 0:
-                self._tips[e, f] = d.site_xpos[s]
+        self._tips[e, self._has_tip] = self.datas[e].site_xpos[self._tip_sites]
 
     # ------------------------------------------------------------------ stepping
     def _run(self, envs, ctrl, mpos, mquat) -> None:
@@ -280,7 +298,8 @@ class BatchSim:
     def _roll(self, init: np.ndarray, control: np.ndarray, nstep: int, sensors: bool
               ) -> tuple[np.ndarray, np.ndarray | None]:
         """`mujoco.rollout` of `nstep` steps from `init` (k, nstate) with constant `control`
-        (k, ncontrol) on the sim's own pool: (states (k, nstep, nstate), sensordata or None)."""
+        (k, ncontrol): (states (k, nstep, nstate), sensordata or None). With sensors (the
+        one-step forward pass) in the calling thread, else on the sim's thread pool."""
         m = self.model
         k = len(init)
         control = np.ascontiguousarray(np.broadcast_to(control[:, None], (k, nstep, control.shape[1])))
@@ -290,9 +309,10 @@ class BatchSim:
         flag = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
         m.opt.disableflags = (prev & ~flag) if sensors else (prev | flag)
         try:
-            self._rollout_pool.rollout([m] * k, self._thread_datas, np.ascontiguousarray(init), control,
-                                       control_spec=self._cspec, skip_checks=True, nstep=nstep,
-                                       state=state, sensordata=sens)
+            pool, datas = (self._fwd_pool, self._fwd_datas) if sensors else (self._rollout_pool,
+                                                                               self._thread_datas)
+            pool.rollout([m] * k, datas, np.ascontiguousarray(init), control, control_spec=self._cspec,
+                         skip_checks=True, nstep=nstep, state=state, sensordata=sens)
         finally:
             m.opt.disableflags = prev
         return state, sens
