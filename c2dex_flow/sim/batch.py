@@ -82,7 +82,10 @@ def rotation_of(R: np.ndarray) -> Rotation:
     if R.ndim != 3 or not np.isfinite(R).all() or (np.linalg.det(R) <= 0).any():
         return Rotation.from_matrix(R)          # scipy's errors and edge cases
     ok = (np.abs(R @ np.swapaxes(R, 1, 2) - _EYE) <= _ORTHO_TOL).all(axis=(1, 2))
-    if not ok.all():
+    if not ok.any():
+        U, _, Vt = np.linalg.svd(R, full_matrices=False)
+        R = U @ Vt
+    elif not ok.all():
         R = R.copy()
         U, _, Vt = np.linalg.svd(R[~ok], full_matrices=False)
         R[~ok] = U @ Vt
@@ -361,8 +364,12 @@ class BatchSim:
                 tips[:, f] += np.abs(tip[:, j, 1])
         for f, a in S.kp:
             self._tips[envs, f] = sens[:, a:a + 3]
-        for i, e in enumerate(envs):
-            self.force[e] = fn[i, :found[i]].sum() if found[i] else 0.0
+        total = np.zeros(k)              # = fn[i, :found[i]].sum(): sequential below 8 terms
+        for j in range(min(int(found.max(initial=0)), 7)):
+            total += fn[:, j]                # (unfilled slots are 0)
+        for i in np.flatnonzero(found >= 8):
+            total[i] = fn[i, :found[i]].sum()
+        self.force[envs] = total
         self.n_contacts[envs] = found
         self.tip_force[envs] = tips
         return envs[over]
