@@ -360,14 +360,14 @@ class BatchSim:
             tip = sens[:, a:a + 4 * sl].reshape(k, sl, 4)
             n_tip = tip[:, 0, 0].astype(int)
             over |= n_tip > sl
-            for j in range(int(n_tip.max(initial=0))):
-                tips[:, f] += np.abs(tip[:, j, 1])
+            for j in range(min(int(n_tip.max(initial=0)), sl)):
+                tips[:, f] += np.abs(tip[:, j, 1])   # in contact order, as np.add.at
         for f, a in S.kp:
             self._tips[envs, f] = sens[:, a:a + 3]
         total = np.zeros(k)              # = fn[i, :found[i]].sum(): sequential below 8 terms
-        for j in range(min(int(found.max(initial=0)), 7)):
+        for j in range(min(int(found.max(initial=0)), 7, slots)):
             total += fn[:, j]                # (unfilled slots are 0)
-        for i in np.flatnonzero(found >= 8):
+        for i in np.flatnonzero((found >= 8) & (found <= slots)):
             total[i] = fn[i, :found[i]].sum()
         self.force[envs] = total
         self.n_contacts[envs] = found
