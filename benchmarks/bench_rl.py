@@ -118,6 +118,7 @@ def main() -> None:
               "vecenv_physics_steps_per_s": round(vec, 1), "rollout_physics_steps_per_s": round(raw, 1),
               "vecenv_vs_rollout": round(vec / raw, 3), "goal_vecenv_vs_rollout": 0.7,
               "vecenv_vs_rollout_each": [round(a / b, 3) for a, b in zip(vecs, raws, strict=True)],
+              "vecenv_vs_rollout_median_of_repeats": round(float(np.median(np.divide(vecs, raws))), 3),
               "vecenv_physics_steps_per_s_each": [round(a, 1) for a in vecs],
               "rollout_physics_steps_per_s_each": [round(b, 1) for b in raws],
               "machine": {"cpus": os.cpu_count(), "load_average_1_5_15_min_before": load,

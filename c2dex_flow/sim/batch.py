@@ -152,7 +152,8 @@ class _Sensors:
 
 
 class BatchSim:
-    """`n` copies of `model` (see module)."""
+    """`n` copies of `model` (see module). `state` (n, nstate, FULLPHYSICS) is every copy's
+    current state; with the `rollout` stepper `datas[e]` holds it only after a reset."""
 
     def __init__(self, model: mujoco.MjModel, index: SceneIndex, fps: float, n: int = 1,
                  threads: int = 1, cfg: SceneConfig | None = None, stepper: str = "rollout"):
