@@ -3,9 +3,12 @@ robot trajectory retargeted from its true hand keypoints by `retarget_init`):
 
 - the residual `VecEnv`'s physics steps per second (`num_envs` copies, `threads` threads,
   zero actions, observations and rewards included) against raw `mujoco.rollout` of the same
-  model, the same copies and threads, open-loop (`vecenv_vs_rollout`, goal ≥ 0.7). The raw
-  rollout runs the scene without the read-out sensors (`build_scene(sensors=False)`: the same
-  physics, no sensor work or sensor output), one call over all the timed steps;
+  model, the same copies and threads, open-loop through the same reference targets
+  (`vecenv_vs_rollout`, goal ≥ 0.7): `--repeats` blocks of `--frames` env steps, each paired
+  with a raw rollout of the same frames from the same states run next to it (one call of
+  frames × substeps steps); the ratio of the median rates and the median of the pairs'
+  ratios. The raw rollout runs the scene without the read-out sensors
+  (`build_scene(sensors=False)`: the same physics, no sensor work or sensor output);
 - `rl_refine` wall time per sequence at the default budget (pipeline.yaml `sim.env`,
   `sim.ppo`): training + the deterministic rollout (`rl_refine_s_per_seq`).
 
@@ -55,26 +58,44 @@ def _setup(seq: Path):
     return track, traj, mj, raw, index, params
 
 
-def vecenv_rate(mj, index, ref, cfg: EnvConfig, frames: int) -> tuple[float, int, np.ndarray, np.ndarray]:
-    """(physics steps/s, substeps, the copies' start states, their start frames)."""
+def paired_rates(mj, raw_mj, index, ref, cfg: EnvConfig, frames: int, blocks: int
+                 ) -> tuple[list[float], list[float], int, list[float], list[float]]:
+    """(VecEnv physics steps/s per block, raw rollout steps/s per block, substeps, the same two
+    per second of this process's CPU time): one env, `blocks` blocks of `frames` env steps;
+    each block's raw rollout starts from the states and frames that block starts from, run
+    just before or just after it (alternating), so the two rates of a pair see the same load."""
     sim = BatchSim(mj, index, ref.fps, n=cfg.num_envs, threads=cfg.threads)
     env = ResidualEnv(sim, ref, cfg)
     zeros = torch.zeros(cfg.num_envs, env.num_actions)
     env.step(zeros)
-    states = sim.state.copy()
-    first = env.frame.copy()
-    start = time.perf_counter()
-    for _ in range(frames):
-        env.step(zeros)
-    dt = time.perf_counter() - start
+    raw_mj.opt.timestep = mj.opt.timestep           # as BatchSim set it
+    steps = frames * cfg.num_envs * sim.substeps
+    vecs, raws, vec_cpu, raw_cpu = [], [], [], []
+
+    def raw() -> None:
+        wall, cpu = rollout_rate(raw_mj, ref, cfg, frames, sim.substeps, states, first)
+        raws.append(wall)
+        raw_cpu.append(cpu)
+
+    for b in range(blocks):
+        states, first = sim.state.copy(), env.frame.copy()
+        if b % 2:
+            raw()
+        start, cpu = time.perf_counter(), time.process_time()
+        for _ in range(frames):
+            env.step(zeros)
+        vecs.append(steps / (time.perf_counter() - start))
+        vec_cpu.append(steps / (time.process_time() - cpu))
+        if not b % 2:
+            raw()
     sim.close()
-    return frames * cfg.num_envs * sim.substeps / dt, sim.substeps, states, first
+    return vecs, raws, sim.substeps, vec_cpu, raw_cpu
 
 
 def rollout_rate(mj, ref, cfg: EnvConfig, frames: int, substeps: int, states: np.ndarray,
-                 first: np.ndarray) -> float:
+                 first: np.ndarray) -> tuple[float, float]:
     """Raw `mujoco.rollout` of `mj` (the scene without read-out sensors) from the same states
-    through the same reference targets."""
+    through the same reference targets: physics steps per second of wall and of CPU time."""
     if mj.nsensordata:
         raise ValueError("bench_rl: the raw rollout's model should have no sensors")
     from scipy.spatial.transform import Rotation
@@ -87,38 +108,36 @@ def rollout_rate(mj, ref, cfg: EnvConfig, frames: int, substeps: int, states: np
     st = mujoco.mjtState
     spec = st.mjSTATE_CTRL | st.mjSTATE_MOCAP_POS | st.mjSTATE_MOCAP_QUAT
     mj_rollout.rollout(mj, data, states, control[:, :10], control_spec=spec, persistent_pool=True)
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     mj_rollout.rollout(mj, data, states, control, control_spec=spec, persistent_pool=True)
-    dt = time.perf_counter() - start
-    return control.shape[0] * control.shape[1] / dt
+    dt, dcpu = time.perf_counter() - start, time.process_time() - cpu
+    return control.shape[0] * control.shape[1] / dt, control.shape[0] * control.shape[1] / dcpu
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seq", type=Path, default=Path("/work/data/dev/seq_0000"))
-    ap.add_argument("--frames", type=int, default=100, help="env steps timed for the VecEnv")
+    ap.add_argument("--frames", type=int, default=25, help="env steps in a timed block")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench" / "rl.json")
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=16, help="timed blocks (pairs)")
     ap.add_argument("--no-train", action="store_true", help="skip the rl_refine timing")
     args = ap.parse_args()
     torch.set_num_threads(1)
     track, traj, mj, raw_mj, index, params = _setup(args.seq)
     env_cfg = EnvConfig(**params["sim"]["env"])
     ref = make_reference(traj, index, track.object.poses)
-    vecs, raws = [], []
     load = [round(x, 2) for x in os.getloadavg()]
-    for _ in range(args.repeats):   # interleaved, medians: the cores are shared
-        vec, substeps, states, first = vecenv_rate(mj, index, ref, env_cfg, args.frames)
-        vecs.append(vec)
-        raw_mj.opt.timestep = mj.opt.timestep       # as BatchSim set it
-        raws.append(rollout_rate(raw_mj, ref, env_cfg, args.frames, substeps, states, first))
+    vecs, raws, substeps, vec_cpu, raw_cpu = paired_rates(mj, raw_mj, index, ref, env_cfg, args.frames,
+                                                          args.repeats)
     vec, raw = float(np.median(vecs)), float(np.median(raws))
     result = {"seq": args.seq.name, "num_envs": env_cfg.num_envs, "threads": env_cfg.threads,
               "substeps_per_frame": substeps, "timestep_s": float(mj.opt.timestep),
               "vecenv_physics_steps_per_s": round(vec, 1), "rollout_physics_steps_per_s": round(raw, 1),
               "vecenv_vs_rollout": round(vec / raw, 3), "goal_vecenv_vs_rollout": 0.7,
               "vecenv_vs_rollout_each": [round(a / b, 3) for a, b in zip(vecs, raws, strict=True)],
-              "vecenv_vs_rollout_median_of_repeats": round(float(np.median(np.divide(vecs, raws))), 3),
+              "vecenv_vs_rollout_median_of_pairs": round(float(np.median(np.divide(vecs, raws))), 3),
+              "frames_per_block": args.frames, "blocks": args.repeats,
+              "cpu_time_vecenv_vs_rollout": round(float(np.median(vec_cpu) / np.median(raw_cpu)), 3),
               "vecenv_physics_steps_per_s_each": [round(a, 1) for a in vecs],
               "rollout_physics_steps_per_s_each": [round(b, 1) for b in raws],
               "machine": {"cpus": os.cpu_count(), "load_average_1_5_15_min_before": load,
