@@ -4,6 +4,8 @@ and typesets them. Each writes `<stem>.{csv,md,tex}`; success columns are fracti
 and counts in the paper's style (26/45) in the Markdown and LaTeX.
 """
 
+from c2dex_tasks.provenance import budget
+
 from c2dex_flow.report.tables import count_cell, latex_tabular, markdown_table, method_means
 
 E2E_METHODS = {"full": "c2dex", "kp_vector": "kp_vector", "kp_dexpilot": "kp_dexpilot"}   # Table I
@@ -20,17 +22,9 @@ HOI_TEX = ("Method", "$n$", "SD (cm)", "P-MPJPE (mm)", "MPJPE (mm)", r"CD (cm$^2
            r"Contact F$_1$")
 
 
-def _budget(ctx) -> str:
-    """The compute budget the numbers were made with, from the parameters themselves."""
-    p = ctx.params
-    return (f"{p['tables.profile']} profile: HOI {p['hoi.iterations']} iterations, retargeting "
-            f"{p['retarget.solve.iterations']} iterations, PPO {p['sim.ppo.iterations']} iterations × "
-            f"{p['sim.env.num_envs']} envs")
-
-
 def _caption(ctx, what: str, seqs: set[str], generators: set[str]) -> str:
     return (f"{what} on dataset '{ctx.dataset}' ({len(seqs)} sequences, generator "
-            f"{', '.join(sorted(generators)) or 'unknown'}; {_budget(ctx)}).")
+            f"{', '.join(sorted(generators)) or 'unknown'}; {budget(ctx.params)}).")
 
 
 def _write(ctx, stem: str, header_csv, header_md, header_tex, rows_csv, rows_typeset, caption, digits):

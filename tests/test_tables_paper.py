@@ -95,7 +95,8 @@ def _pipeline() -> dict:
 def project(tmp_path_factory) -> ToyProject:
     root = tmp_path_factory.mktemp("tables")
     (root / "tasks").mkdir()
-    shutil.copy(ROOT / "tasks" / "tables.py", root / "tasks" / "tables.py")  # the real tasks
+    for name in ("tables.py", "provenance.py"):  # the real tasks
+        shutil.copy(ROOT / "tasks" / name, root / "tasks" / name)
     (root / "tasks" / "known.py").write_text(KNOWN)
     shutil.copytree(ROOT / "examples" / "toy" / "datasets", root / "datasets")
     (root / "data").mkdir()
