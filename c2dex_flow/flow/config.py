@@ -15,9 +15,15 @@ import yaml
 from . import params as P
 from .errors import PipelineError
 
-SCOPES = ("sequence", "aggregate", "report")
+SCOPES = ("sequence", "aggregate", "report", "global")
 EXPORT_FIELDS = {"sequence": ("dataset", "variant", "seq", "task"),
-                 "aggregate": ("dataset", "variant", "task"), "report": ("dataset", "variant", "task")}
+                 "aggregate": ("dataset", "variant", "task"), "report": ("dataset", "variant", "task"),
+                 "global": ("variant", "task")}
+# which scopes a task of each scope may read: a `global` task (one artifact per parameter values
+# and code, shared by every sequence, variant and dataset, e.g. a model trained once per robot
+# hand) reads only global tasks; every other scope may read it
+READABLE = {"sequence": ("sequence", "global"), "aggregate": ("sequence", "aggregate", "global"),
+            "report": SCOPES, "global": ("global",)}
 RESULTS_PREFIX = "results/"  # export templates start with it (or not): both land under paths.results
 SOURCE = "source"  # the pseudo-input naming a sequence's raw files (from its dataset adapter)
 BASE_VARIANT = "base"  # the implicit variant with no overlay
@@ -415,10 +421,10 @@ def _check_inputs(path: Path, specs: Mapping[str, TaskSpec]) -> None:
                 known = ", ".join(sorted(specs))
                 raise PipelineError(f"{where}: unknown input '{inp}' (known tasks: {known}, {SOURCE})")
             up = specs[inp].scope
-            if spec.scope == "sequence" and up != "sequence":
-                raise PipelineError(f"{where}: a sequence task cannot read the {up} task '{inp}'")
-            if spec.scope == "aggregate" and up == "report":
-                raise PipelineError(f"{where}: an aggregate task cannot read the report task '{inp}'")
+            if up not in READABLE[spec.scope]:
+                article = "an" if spec.scope == "aggregate" else "a"
+                raise PipelineError(f"{where}: {article} {spec.scope} task cannot read the {up} "
+                                    f"task '{inp}'")
 
 
 def _topological(path: Path, specs: Mapping[str, TaskSpec]) -> list[str]:

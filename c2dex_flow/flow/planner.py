@@ -175,7 +175,7 @@ class Session:
             spec = pipeline.tasks[name]
             if spec.scope == "sequence":
                 out.extend(Node(name, dataset, s, v) for v in variants for s in chosen)
-            elif spec.scope == "aggregate":
+            elif spec.scope in ("aggregate", "global"):  # global: variants with equal keys share one
                 out.extend(Node(name, dataset, None, v) for v in variants)
             else:
                 out.append(Node(name, dataset, None, None, tuple(variants)))
@@ -199,7 +199,9 @@ class Session:
             if name == SOURCE:
                 continue
             up = self.pipeline.tasks[name]
-            if spec.scope == "sequence":
+            if up.scope == "global" and spec.scope != "report":
+                out[name] = Node(name, node.dataset, None, node.variant)
+            elif spec.scope == "sequence":
                 out[name] = Node(name, node.dataset, node.seq, node.variant)
             elif spec.scope == "aggregate":
                 out[name] = ({s: Node(name, node.dataset, s, node.variant) for s in seqs}
@@ -209,7 +211,7 @@ class Session:
                 if up.scope == "sequence":
                     out[name] = {f"{v}/{s}": Node(name, node.dataset, s, v)
                                  for v in node.variants for s in seqs}
-                elif up.scope == "aggregate":
+                elif up.scope in ("aggregate", "global"):
                     out[name] = {v: Node(name, node.dataset, None, v) for v in node.variants}
                 else:
                     out[name] = Node(name, node.dataset, None, None, node.variants)
@@ -248,7 +250,10 @@ class Session:
             "schema": spec.schema, "params": self.param_values(spec, node),
             "dataset": node.dataset, "inputs": inputs,
         }
-        if spec.scope == "sequence":
+        if spec.scope == "global":  # params, code and global inputs only: shared by every
+            parts["scope"] = "global"  # sequence, variant and dataset with the same values
+            del parts["dataset"]
+        elif spec.scope == "sequence":
             parts["seq"] = node.seq
         elif spec.scope == "aggregate":
             parts["variant"] = node.variant
@@ -277,7 +282,8 @@ class Session:
                    params=self.param_values(spec, node), inputs=refs, schema=spec.schema,
                    parts=kp.parts, code_parts=kp.code_parts, variants=node.variants,
                    source=source, cpu=spec.resources.cpu, gpu=spec.resources.gpu,
-                   exports=tuple(name for name, _ in spec.exports), optional=spec.optional)
+                   exports=tuple(name for name, _ in spec.exports), optional=spec.optional,
+                   scope=spec.scope)
 
     def remember_key(self, node: Node, key: str) -> None:
         self._key_of[node] = key

@@ -64,7 +64,7 @@ def export(session: Session, node: Node, key: str, manifest: dict) -> list[Path]
     spec = session.pipeline.tasks[node.task]
     if not spec.exports:
         return []
-    if node.seq is None and is_subset(session, node.dataset):
+    if node.seq is None and spec.scope != "global" and is_subset(session, node.dataset):
         log.info("%s: a --seq subset run does not overwrite the whole-dataset tables "
                  "(see: c2dex show %s)", node, node.task)
         return []

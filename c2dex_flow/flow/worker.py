@@ -47,6 +47,7 @@ class Job:
     gpu: float = 0.0
     exports: tuple[str, ...] = ()   # files the task must write (declared exports)
     optional: tuple[str, ...] = ()  # inputs that may be unavailable
+    scope: str = "sequence"
 
 
 @dataclass
@@ -115,7 +116,9 @@ def _context(job: Job, store: Store, out: ArtifactWriter) -> TaskContext:
         adapter = plugins.load_adapter(Path(job.datasets_dir), job.source["adapter"])
         source = SourceView(job.dataset, job.seq or "", {k: Path(v) for k, v in
                             job.source["files"].items()}, job.source["options"], adapter)
-    return TaskContext(task=job.task, dataset=job.dataset, seq=job.seq, variant=job.variant,
+    shared = job.scope == "global"  # its key covers neither: the task must not see them
+    return TaskContext(task=job.task, dataset="" if shared else job.dataset, seq=job.seq,
+                       variant=None if shared else job.variant,
                        params=ParamView(job.task, job.params), out=out, inputs=inputs,
                        source=source, variants=job.variants, root=Path(job.root),
                        optional=job.optional)
