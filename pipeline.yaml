@@ -97,7 +97,7 @@ params:
       use_lap: true        # false: "w/o Lap"
       use_contact: true    # false: "w/o CPL"
     dex: {scaling: null, low_pass_alpha: null}     # dex-retargeting (vector = AnyTeleop, DexPilot)
-    geort: {fk_steps: 1000, ik_steps: 500}         # GeoRT-style, trained per sequence (docs/retarget.md)
+    geort: {fk_steps: 1000, ik_steps: 500, human_samples: 20000, sides: [right, left]}   # GeoRT-style, once per hand (geort_model)
 
 variants:
   full: {}
@@ -171,10 +171,15 @@ tasks:
     fn: tasks/retarget.py:retarget_init_task
     inputs: [hoi_solve]
     params: [hand.mano_dir, retarget.hand, retarget.init]
+  geort_model:             # global: trained once per robot hand, shared by every sequence and dataset
+    fn: tasks/retarget.py:geort_model
+    scope: global
+    params: [retarget.hand, retarget.method, retarget.geort]
   retarget_solve:
     fn: tasks/retarget.py:retarget_solve_task
-    inputs: [hoi_solve, stable_contacts, retarget_init]
-    params: [hand.mano_dir, retarget.hand, retarget.method, retarget.solve, retarget.dex, retarget.geort]
+    inputs: [hoi_solve, stable_contacts, retarget_init, geort_model]
+    optional: [geort_model]  # unavailable unless retarget.method = geort
+    params: [hand.mano_dir, retarget.hand, retarget.method, retarget.solve, retarget.dex]
   retarget_eval:
     fn: tasks/retarget.py:retarget_eval
     inputs: [source, retarget_solve, ground_truth]
@@ -208,8 +213,9 @@ tasks:
     params: [hand.mano_dir, retarget.hand, retarget.init]
   gt_retarget_solve:
     fn: tasks/retarget.py:gt_retarget_solve
-    inputs: [ground_truth, gt_stable_contacts, gt_retarget_init]
-    params: [hand.mano_dir, retarget.hand, retarget.method, retarget.solve, retarget.dex, retarget.geort]
+    inputs: [ground_truth, gt_stable_contacts, gt_retarget_init, geort_model]
+    optional: [geort_model]
+    params: [hand.mano_dir, retarget.hand, retarget.method, retarget.solve, retarget.dex]
   gt_retarget_eval:
     fn: tasks/retarget.py:gt_retarget_eval
     inputs: [source, gt_retarget_solve, ground_truth]

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from c2dex_flow.flow.errors import NotAvailable
 from c2dex_flow.hand import load_track_hand
 from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
 from c2dex_flow.io.hoi import read_hoi
@@ -23,11 +24,13 @@ from c2dex_flow.retarget.baselines import (
     GeoRTConfig,
     dex_retarget,
     geort_retarget,
+    load_geort,
     save_geort,
-    train_geort,
+    train_geort_hand,
 )
 from c2dex_flow.retarget.contacts import robot_pads, vertex_fingers
 from c2dex_flow.robot import load_robot_hand
+from c2dex_flow.robot.errors import RobotDescriptionError
 from c2dex_flow.runtime import torch_threads
 
 METHODS = ("c2dex", "anyteleop", "dexpilot", "geort")
@@ -54,6 +57,44 @@ def _robot(ctx, track):
 def _targets(artifact):
     t = artifact.table("targets")
     return t["frame"], t["vertex"], t["target"].reshape(-1, 3)
+
+
+def geort_model(ctx):
+    """GeoRT trained once per robot hand (global scope: no sequence, shared by every dataset) on
+    the human hand model's range of motion, one model per side in `retarget.geort.sides`
+    (`geort_<side>.pt`: a state dict, read back with `torch.load(weights_only=True)`).
+    Unavailable unless `retarget.method` is geort, so other methods never wait for it."""
+    if ctx.params["retarget.method"] != "geort":
+        raise NotAvailable("retarget.method is not geort")
+    settings = dict(ctx.params["retarget.geort"])
+    sides = settings.pop("sides")
+    cfg = GeoRTConfig(**settings)
+    with torch_threads(1):
+        for side in sides:
+            try:
+                hand = load_robot_hand(ctx.params["retarget.hand"], side=side)
+            except RobotDescriptionError as exc:  # e.g. a right-only hand: that side has no model
+                ctx.out.info[side] = f"no model: {exc}"
+                continue
+            model = train_geort_hand(hand, cfg)
+            save_geort(model, ctx.out.path(_geort_file(side)))
+            ctx.out.info[side] = {"hand": hand.name, "human_samples": cfg.human_samples}
+
+
+def _geort_file(side: str) -> str:
+    return f"geort_{side}.pt"
+
+
+def _geort(ctx, hand):
+    """The trained GeoRT model of `hand`'s side from the `geort_model` input."""
+    artifact = ctx.input("geort_model")
+    if artifact is None:
+        raise ValueError("retarget.method is geort but the geort_model input is unavailable")
+    name = _geort_file(hand.side)
+    if name not in artifact.files():
+        raise ValueError(f"geort_model has no model for the {hand.side} hand (trained: "
+                         f"{', '.join(artifact.files())}); add it to retarget.geort.sides")
+    return load_geort(artifact.file(name), hand)
 
 
 def retarget_init_task(ctx):
@@ -98,10 +139,8 @@ def _solve(ctx, track_input: str, contacts_input: str, init_input: str) -> None:
             kind = "vector" if method == "anyteleop" else "dexpilot"
             traj = dex_retarget(hand, inputs.human_keypoints, kind,
                                 DexRetargetConfig(**ctx.params["retarget.dex"]), fps=track.fps)
-        else:  # trained on this sequence's human keypoints (see docs/retarget.md)
-            model = train_geort(hand, inputs.human_keypoints, GeoRTConfig(**ctx.params["retarget.geort"]))
-            save_geort(model, ctx.out.path("geort.pt"))
-            traj = geort_retarget(model, hand, inputs.human_keypoints, fps=track.fps)
+        else:  # inference only: the model is trained once per hand (geort_model)
+            traj = geort_retarget(_geort(ctx, hand), hand, inputs.human_keypoints, fps=track.fps)
         # the same per-frame active contacts for every method: stable-contact fingers the robot has
         traj.contact_active = inputs.contact_active & (robot_pads(hand) >= 0)[None]
     write_robot_traj(ctx.out, traj)

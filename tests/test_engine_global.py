@@ -61,7 +61,8 @@ def shared(toy):
     (toy.root / "tasks" / "shared.py").write_text(TASKS)
     toy.edit("pipeline.yaml", "  summary: {precision: 3}\n",
              "  summary: {precision: 3}\n  calibrate: {factor: 2.0}\n")
-    toy.edit("pipeline.yaml", "    root: data\n", "    root: data\n  toy2:\n    adapter: toy\n    root: data2\n")
+    toy.edit("pipeline.yaml", "    root: data\n",
+             "    root: data\n  toy2:\n    adapter: toy\n    root: data2\n")
     toy.edit("pipeline.yaml", "defaults: {targets: [all]}",
              PIPELINE.rstrip("\n") + "\ndefaults: {targets: [all]}")
     (toy.root / "data2").mkdir()

@@ -19,7 +19,8 @@ ROOT = Path(__file__).resolve().parents[1]
 QUAD = ROOT / "tests" / "fixtures" / "quad_hand" / "quad_hand.yaml"
 SHORT = ["--set", "hoi.iterations=20", "--set", "retarget.solve.iterations=30",
          "--set", "retarget.init.iterations=20", "--set", "retarget.init.coarse_iterations=20",
-         "--set", "retarget.geort.fk_steps=50", "--set", "retarget.geort.ik_steps=20"]
+         "--set", "retarget.geort.fk_steps=50", "--set", "retarget.geort.ik_steps=20",
+         "--set", "retarget.geort.human_samples=1000", "--set", "retarget.geort.sides=[right]"]
 
 
 @pytest.fixture(scope="module")
@@ -92,3 +93,11 @@ def test_table_iii_from_the_ground_truth(project):
         keys.setdefault(s["task"], set()).add(s["key"])
     assert len(keys["gt_stable_contacts"]) == 1 and len(keys["gt_retarget_solve"]) == 4
     assert "hoi_solve" not in keys  # the ground-truth chain does not need the reconstruction
+    # GeoRT is trained once per hand (global geort_model), unavailable for the other methods,
+    # whose solves do not depend on its settings
+    models = list((project.root / "cache/objects/geort_model").glob("*/*/geort_right.pt"))
+    assert len(models) == 1
+    other = [*SHORT, "--set", "retarget.geort.ik_steps=21"]
+    changed = {s["variant"] for s in project.status("table-retarget", *other)
+               if s["task"] == "gt_retarget_solve" and s["state"] != "done"}
+    assert changed == {"geort"}

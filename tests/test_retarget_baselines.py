@@ -16,8 +16,10 @@ from c2dex_flow.retarget.baselines import (
     load_geort,
     save_geort,
     train_geort,
+    train_geort_hand,
 )
-from c2dex_flow.retarget.baselines.geort import finger_joints
+from c2dex_flow.retarget.baselines.geort import finger_joints, human_tips
+from c2dex_flow.retarget.baselines.geort_data import coverage, sample_human_keypoints
 from c2dex_flow.robot import load_robot_hand
 
 pytest.importorskip("dex_retargeting")
@@ -79,3 +81,40 @@ def test_geort_trains_saves_and_retargets(name, tmp_path):
     save_geort(model, tmp_path / "geort.pt")
     again = geort_retarget(load_geort(tmp_path / "geort.pt", hand), hand, kp)
     assert np.allclose(again.q_full, traj.q_full)
+
+
+def test_geort_hand_data_covers_a_sequence_and_mirrors():
+    """The hand-only training data (no sequence) covers a synthetic grasp's fingertips, and the
+    left hand's is the mirror image of the right's."""
+    hand = load_robot_hand("inspire")
+    right = sample_human_keypoints("right", 2000, seed=0)
+    left = sample_human_keypoints("left", 2000, seed=0)
+    assert right.shape == (2000, 21, 3)
+    fingers = list(hand.fingers)
+    tips_r = human_tips(hand, right, fingers)
+    tips_l = human_tips(load_robot_hand("inspire", side="left"), left, fingers)
+    assert np.allclose(np.abs(tips_r).mean(0), np.abs(tips_l).mean(0), atol=2e-3)
+    # a curled grasp pose of another hand shape lies within a few mm of the training tips
+    from c2dex_flow.hand import load_human_hand
+    from c2dex_flow.synth.grasp import curl_template
+
+    human = load_human_hand("anny")
+    shape = torch.zeros(1, 10)
+    shape[0, :4] = torch.tensor([0.5, -0.5, 0.3, 0.0])
+    poses = torch.stack([curl_template(a) for a in np.linspace(0, 1, 11)])
+    with torch.no_grad():
+        kp = human(poses, shape).keypoints.double().numpy()
+    gap = coverage(tips_r, human_tips(hand, kp, fingers))
+    assert np.median(gap) < 0.006
+
+
+def test_geort_trained_per_hand_without_a_sequence(tmp_path):
+    hand = load_robot_hand("inspire")
+    cfg = GeoRTConfig(fk_samples=2000, fk_steps=100, ik_steps=40, ik_batch=64,
+                      coverage_samples=256, human_samples=1000)
+    model = train_geort_hand(hand, cfg)
+    save_geort(model, tmp_path / "geort.pt")
+    _, kp = _motion(hand, T=30, seed=3)
+    traj = geort_retarget(load_geort(tmp_path / "geort.pt", hand), hand, kp)
+    _valid(traj, hand, 30)
+    assert np.allclose(traj.q_full, geort_retarget(model, hand, kp).q_full)

@@ -13,6 +13,10 @@ Starting from `retarget_init`, all frames at once, Adam minimises
 
 Every term is a mean over frames of per-frame sums. Joints stay inside their limits by the
 sigmoid parameterisation of `MotionParams`.
+
+Every point is computed in the object's frame of its frame (one FK, the object pose folded
+into the wrist pose): the SDF reads it as it is, and the other terms are distances, so their
+targets (contact targets, human keypoints) are moved into that frame once, at set-up.
 """
 
 from __future__ import annotations
@@ -30,7 +34,6 @@ from c2dex_flow.robot import RobotHand
 
 from .config import SolveConfig
 from .contacts import robot_pads
-from .frames import to_local
 from .init import motion_trajectory, smoothness
 from .laplacian import InteractionMesh
 from .params import MotionParams
@@ -80,7 +83,8 @@ class RetargetObjective(torch.nn.Module):
         active = np.asarray(inputs.contact_active, bool) & (pads >= 0)[None]
         self.register_buffer("pad_index", torch.as_tensor(pads[with_pad], dtype=torch.long))
         self.register_buffer("active", torch.as_tensor(active[:, with_pad], dtype=dt))
-        self.register_buffer("targets", torch.as_tensor(inputs.contact_targets[:, with_pad], dtype=dt))
+        targets = _to_object(inputs.contact_targets[:, with_pad], inputs.object_poses)
+        self.register_buffer("targets", torch.as_tensor(targets, dtype=dt))
         self.active_np = active
         # interaction mesh: mapped keypoints, then the posed canonical object points
         self.kp_index = torch.nonzero(hand.keypoint_mask).flatten()
@@ -89,9 +93,11 @@ class RetargetObjective(torch.nn.Module):
             inputs.object_poses[:, None, :3, 3]
         self.register_buffer("object_points", torch.as_tensor(posed, dtype=dt))
         self.mesh = None
-        if config.use_lap:
+        if config.use_lap:  # topology and weights from the world frame; the loss is invariant
             human = np.concatenate([inputs.human_keypoints[:, self.kp_index.numpy()], posed], 1)
             self.mesh = InteractionMesh(human, len(self.kp_index), dt)
+            local = _to_object(inputs.human_keypoints[:, self.kp_index.numpy()], inputs.object_poses)
+            self.mesh.human = torch.as_tensor(local, dtype=dt)
         pairs = hand.self_collision_pairs
         self.has_self = len(pairs) > 0
         self.register_buffer("pair_i", pairs[:, 0].contiguous())
@@ -134,42 +140,62 @@ class RetargetObjective(torch.nn.Module):
         a, b = spheres.index_select(0, ij).chunk(2)
         return (a - b).square().sum(-1).clamp_min(1e-12).sqrt()
 
-    def world_points(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
-                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Pads, keypoints and sphere centres (T, ·, 3) in the world frame, from one FK: the wrist
-        pose is applied to the (T, 3, 4L) link transforms, then one matrix product with the
-        constant (4L, P) point map gives every point (instead of a 3×3 product per point)."""
+    def points_in_object(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
+                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Pads, keypoints and sphere centres (T, ·, 3) in each frame's object frame, from one
+        FK: the wrist pose seen from the object, R_oᵀ R_w and R_oᵀ (t_w − t_o), is applied to the
+        (T, 3, 4L) link transforms, then one matrix product with the constant (4L, P) point map
+        gives every point (instead of a 3×3 product per point and a second transform)."""
         rot_l, trans_l = self.hand.link_frames(q)
         T, L = rot_l.shape[0], rot_l.shape[1]
+        obj_rot_t = self.obj_rot.to(q.dtype).transpose(1, 2)
+        rot_o = obj_rot_t @ rot
+        transl_o = (obj_rot_t @ (transl - self.obj_transl.to(q.dtype))[..., None])[..., 0]
         links = torch.cat([rot_l, trans_l[..., None]], dim=-1).transpose(1, 2).reshape(T, 3, 4 * L)
-        world = rot @ links  # (T, 3, 4L): R_wrist [R_l | t_l]
-        world = world.reshape(T, 3, L, 4) + torch.nn.functional.pad(transl[:, :, None, None], (3, 0))
-        pts = (world.reshape(T * 3, 4 * L) @ self.point_map.to(q.dtype)).reshape(T, 3, -1)
+        posed = rot_o @ links  # (T, 3, 4L): R [R_l | t_l]
+        posed = posed.reshape(T, 3, L, 4) + torch.nn.functional.pad(transl_o[:, :, None, None], (3, 0))
+        pts = (posed.reshape(T * 3, 4 * L) @ self.point_map.to(q.dtype)).reshape(T, 3, -1)
         return pts.transpose(1, 2).split(self.split, dim=-2)
+
+    def world_points(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
+                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """`points_in_object` in the world frame (pads, keypoints, sphere centres)."""
+        dt = q.dtype
+        return tuple(p @ self.obj_rot.to(dt).transpose(1, 2) + self.obj_transl.to(dt)[:, None]
+                     for p in self.points_in_object(q, rot, transl))
 
     @torch.no_grad()
     def select_near(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor) -> int:
         """Keep the (frame, sphere) pairs whose sphere is within `near_band` of the object's
         surface (+ its radius) for the penetration term; returns how many."""
-        centres = self.world_points(q, rot, transl)[2]
-        local = to_local(centres, self.obj_rot, self.obj_transl).reshape(-1, 3)
+        local = self.points_in_object(q, rot, transl)[2].reshape(-1, 3)
         radii = self.hand.sphere_radii.to(q.dtype).repeat(self.T)
         near = self.model.sdf(local) < radii + self.cfg.pene_margin + self.cfg.near_band
         self.near = torch.nonzero(near).flatten()
         self.near_radii = radii.index_select(0, self.near)
-        if self.has_self:
+        if self.has_self:  # distances: any frame serves
             self.near_self = self.self_cache = None
-            sph = centres.reshape(-1, 3)  # distances: the world frame serves as well as the base
             ij, reach = self._self_pairs(self.hand.sphere_radii.to(q.dtype))
-            self.near_self = torch.nonzero(self._gaps(sph, ij) < reach + self.cfg.near_band).flatten()
+            self.near_self = torch.nonzero(self._gaps(local, ij) < reach + self.cfg.near_band).flatten()
             self.self_cache = self._self_pairs(self.hand.sphere_radii.to(q.dtype))
         return len(self.near)
+
+    def _self_term(self, centres: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
+        """Σ squared overlap of the self-collision pairs (flat centres (N, 3)). Pairs that do not
+        overlap add nothing and have no gradient: they are found without autograd first and
+        only the overlapping ones are gathered again with it (a far smaller backward)."""
+        ij, reach = self._self_pairs(radii) if self.self_cache is None else self.self_cache
+        with torch.no_grad():
+            hit = torch.nonzero(self._gaps(centres.detach(), ij) < reach).flatten()
+        n = len(reach)
+        ij = torch.cat([ij.index_select(0, hit), ij.index_select(0, hit + n)])
+        return torch.relu(reach.index_select(0, hit) - self._gaps(centres, ij)).square().sum()
 
     def terms(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
               ) -> dict[str, torch.Tensor]:
         """Each (unweighted) term for wrist pose (rot, transl) and joints q, all (T, …)."""
         hand, cfg, T = self.hand, self.cfg, self.T
-        pad, kp, centres = self.world_points(q, rot, transl)  # one FK for every point set
+        pad, kp, local = self.points_in_object(q, rot, transl)  # one FK for every point set
         out: dict[str, torch.Tensor] = {}
         zero = q.sum() * 0.0
         if cfg.use_contact and self.active_np.any():
@@ -178,18 +204,15 @@ class RetargetObjective(torch.nn.Module):
             out["contact"] = zero
         out["lap"] = self.mesh.loss(kp) if self.mesh is not None else zero
         radii = hand.sphere_radii.to(q.dtype)
-        local = to_local(centres, self.obj_rot, self.obj_transl)
         if self.near is not None:  # only spheres near the object can penetrate it
             pts, r = local.reshape(-1, 3).index_select(0, self.near), self.near_radii.to(q.dtype)
         else:
             pts, r = local.reshape(-1, 3), radii.repeat(T)
-        depth = torch.relu(r + cfg.pene_margin - self.model.sdf(pts))
-        out["pene"] = depth.square().sum() / T
-        if self.has_self:
-            ij, reach = self._self_pairs(radii) if self.self_cache is None else self.self_cache
-            out["self"] = torch.relu(reach - self._gaps(centres.reshape(-1, 3), ij)).square().sum() / T
+        if len(pts):  # (the SDF query has a fixed cost: skip it when no sphere is near)
+            out["pene"] = torch.relu(r + cfg.pene_margin - self.model.sdf(pts)).square().sum() / T
         else:
-            out["self"] = zero
+            out["pene"] = zero
+        out["self"] = self._self_term(local.reshape(-1, 3), radii) / T if self.has_self else zero
         out["smooth"] = smoothness(q, rot, transl, cfg.transl_scale) / T
         return out
 
@@ -200,6 +223,11 @@ class RetargetObjective(torch.nn.Module):
         total = (c.lambda_contact * t["contact"] + c.lambda_lap * t["lap"] + c.lambda_pene * t["pene"]
                  + c.lambda_self * t["self"] + c.lambda_smooth * t["smooth"])
         return total, t
+
+
+def _to_object(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """World points (T, K, 3) in each frame's object frame (poses (T, 4, 4) object → world)."""
+    return np.einsum("tki,tij->tkj", points - poses[:, None, :3, 3], poses[:, :3, :3])
 
 
 def _point_map(link: torch.Tensor, offset: torch.Tensor, n_links: int) -> torch.Tensor:

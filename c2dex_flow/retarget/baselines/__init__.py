@@ -1,7 +1,15 @@
 """Baseline retargeters, same inputs and output (`RobotTrajectory`) as the C2Dex solve."""
 
 from .dex import DexRetargetConfig, dex_retarget, kinematic_urdf
-from .geort import GeoRTConfig, GeoRTModel, geort_retarget, load_geort, save_geort, train_geort
+from .geort import (
+    GeoRTConfig,
+    GeoRTModel,
+    geort_retarget,
+    load_geort,
+    save_geort,
+    train_geort,
+    train_geort_hand,
+)
 
 __all__ = [
     "DexRetargetConfig",
@@ -13,4 +21,5 @@ __all__ = [
     "load_geort",
     "save_geort",
     "train_geort",
+    "train_geort_hand",
 ]

@@ -12,7 +12,8 @@
   weight 80), flatness (second difference at 2 mm, weight 0.1), pinch (squared robot
   thumb–finger distance where the human's is under 1.5 cm, weight 1).
 
-Sizes are smaller than the reference's (CPU): see `GeoRTConfig`.
+Sizes are smaller than the reference's (CPU): see `GeoRTConfig`. `train_geort_hand` trains on
+the human hand model's range of motion (`geort_data`), not on any sequence: once per robot hand.
 """
 
 from __future__ import annotations
@@ -55,6 +56,8 @@ class GeoRTConfig:
     w_pinch: float = 1.0
     pinch_distance: float = 0.015
     jitter: float = 0.002         # m, noise on the human training points
+    human_samples: int = 20_000   # hand-model poses (`geort_data`; ~5000 recorded frames → 50k)
+    shape_std: float = 1.0        # σ of the human hand's size slots in those poses
     seed: int = 0
 
 
@@ -218,6 +221,16 @@ def train_geort(hand: RobotHand, human_keypoints: list[np.ndarray] | np.ndarray,
     log.info("GeoRT for %s trained in %.1f s (%d human frames)", hand.name,
              time.perf_counter() - start, len(data))
     return model
+
+
+def train_geort_hand(hand: RobotHand, config: GeoRTConfig | None = None) -> GeoRTModel:
+    """GeoRT for `hand` trained on no sequence: the anny hand posed over its natural range of
+    motion (`geort_data.sample_human_keypoints`, `human_samples` poses of `hand.side`)."""
+    from .geort_data import sample_human_keypoints
+
+    cfg = config or GeoRTConfig()
+    keypoints = sample_human_keypoints(hand.side, cfg.human_samples, cfg.seed, cfg.shape_std)
+    return train_geort(hand, keypoints, cfg)
 
 
 def geort_retarget(model: GeoRTModel, hand: RobotHand, human_keypoints: np.ndarray,
