@@ -21,6 +21,7 @@ from c2dex_flow.robot.keypoints import TIP_INDICES
 
 from .config import InitConfig
 from .frames import WRIST, human_hand_frame, to_world
+from .fused import temporal_smoothness
 from .lm import levenberg_marquardt
 from .params import MotionParams, interpolate_frames
 
@@ -50,8 +51,7 @@ def smoothness(q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor,
     """Σ_t ‖Δq‖² + ‖ΔR‖²_F + ‖Δt / transl_scale‖² over consecutive frames."""
     if len(q) < 2:
         return q.sum() * 0.0
-    return ((q[1:] - q[:-1]).square().sum() + (rot[1:] - rot[:-1]).square().sum()
-            + ((transl[1:] - transl[:-1]) / transl_scale).square().sum())
+    return temporal_smoothness(q, rot, transl, transl_scale)  # one node, hand-written backward
 
 
 def _fit(hand: RobotHand, params: MotionParams, target: torch.Tensor, weights: torch.Tensor,

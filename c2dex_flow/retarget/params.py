@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from c2dex_flow.hand.rotation import axis_angle_to_matrix
+from .expmap import ref_exp
 
 EPS = 1e-4  # how close to a limit a joint may start (sigmoid saturation)
 
@@ -22,6 +22,7 @@ class MotionParams(torch.nn.Module):
         lo, hi = limits[:, 0].to(dt), limits[:, 1].to(dt)
         finite = torch.isfinite(lo) & torch.isfinite(hi) & (hi > lo)
         self.register_buffer("finite", finite)
+        self.all_finite = bool(finite.all())
         self.register_buffer("lo", torch.where(finite, lo, torch.zeros_like(lo)))
         self.register_buffer("span", torch.where(finite, hi - lo, torch.ones_like(lo)))
         self.register_buffer("rot_ref", rot_ref)
@@ -38,11 +39,13 @@ class MotionParams(torch.nn.Module):
         return torch.where(self.finite, torch.logit(s), q)
 
     def joints(self) -> torch.Tensor:
-        return torch.where(self.finite, self.lo + self.span * torch.sigmoid(self.u), self.u)
+        q = torch.addcmul(self.lo, self.span, torch.sigmoid(self.u))
+        return q if self.all_finite else torch.where(self.finite, q, self.u)
 
     def wrist(self) -> tuple[torch.Tensor, torch.Tensor]:
-        rot = self.rot_ref @ axis_angle_to_matrix(self.omega)
-        return rot, self.transl_ref + self.transl_scale * self.delta
+        """R_ref · exp(ω) (one autograd node, `expmap.ref_exp`) and t_ref + s · δ."""
+        return ref_exp(self.rot_ref, self.omega), torch.add(self.transl_ref, self.delta,
+                                                              alpha=self.transl_scale)
 
     def forward(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """(q (T, n), wrist rot (T, 3, 3), wrist transl (T, 3))."""

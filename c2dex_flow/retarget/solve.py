@@ -34,6 +34,7 @@ from c2dex_flow.robot import RobotHand
 
 from .config import SolveConfig
 from .contacts import robot_pads
+from .fused import quadratic_form, sphere_overlap
 from .init import motion_trajectory, smoothness
 from .laplacian import InteractionMesh
 from .params import MotionParams
@@ -112,10 +113,32 @@ class RetargetObjective(torch.nn.Module):
         self.split = [len(x) for x in links]
         self.register_buffer("point_map", _point_map(self.point_link, self.point_offset,
                                                      len(hand.link_names)))
+        self._fuse_quadratic(dt)
         self.near: torch.Tensor | None = None
         self.near_radii: torch.Tensor | None = None
         self.near_self: torch.Tensor | None = None
         self.self_cache: tuple[torch.Tensor, torch.Tensor] | None = None
+
+    def _fuse_quadratic(self, dt: torch.dtype) -> None:
+        """L_contact and L_Lap as one quadratic form per frame over e = (pads − targets,
+        keypoints − human keypoints): (T, M, M) block diagonal λ_contact·diag(active) and
+        λ_Lap·LᵀL, with the references (T, M, 3); None when both terms are off."""
+        cfg, n_pad, T = self.cfg, len(self.pad_index), self.T
+        n_kp = len(self.kp_index)
+        self.n_quad = n_pad + n_kp
+        contact = cfg.use_contact and bool(self.active_np.any())
+        if not contact and self.mesh is None:
+            self.quad = self.quad_ref = None
+            return
+        quad = torch.zeros(T, self.n_quad, self.n_quad, dtype=dt)
+        ref = torch.zeros(T, self.n_quad, 3, dtype=dt)
+        if contact:
+            quad[:, :n_pad, :n_pad] = cfg.lambda_contact * torch.diag_embed(self.active)
+            ref[:, :n_pad] = self.targets
+        if self.mesh is not None:
+            quad[:, n_pad:, n_pad:] = cfg.lambda_lap * self.mesh._gram
+            ref[:, n_pad:] = self.mesh.human
+        self.quad, self.quad_ref = quad, ref
 
     def select_all(self) -> None:
         """Every sphere and self-collision pair again (e.g. for the final terms)."""
@@ -141,21 +164,22 @@ class RetargetObjective(torch.nn.Module):
         return (a - b).square().sum(-1).clamp_min(1e-12).sqrt()
 
     def points_in_object(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
-                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Pads, keypoints and sphere centres (T, ·, 3) in each frame's object frame, from one
-        FK: the wrist pose seen from the object, R_oᵀ R_w and R_oᵀ (t_w − t_o), is applied to the
-        (T, 3, 4L) link transforms, then one matrix product with the constant (4L, P) point map
-        gives every point (instead of a 3×3 product per point and a second transform)."""
-        rot_l, trans_l = self.hand.link_frames(q)
-        T, L = rot_l.shape[0], rot_l.shape[1]
+                         ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Pads, keypoints and sphere centres (T, ·, 3) in each frame's object frame (`_points`)."""
+        return self._points(q, rot, transl).split(self.split, dim=-2)
+
+    def _points(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor) -> torch.Tensor:
+        """Pads, keypoints and sphere centres, in that order, (T, P, 3) in each frame's object frame, from one
+        FK: the wrist pose seen from the object, R_oᵀ R_w and R_oᵀ (t_w − t_o), poses the FK's root
+        link, then one matrix product of the (T, 3, 4L) link transforms with the constant
+        (4L, P) point map gives every point (instead of a 3×3 product per point)."""
         obj_rot_t = self.obj_rot.to(q.dtype).transpose(1, 2)
         rot_o = obj_rot_t @ rot
         transl_o = (obj_rot_t @ (transl - self.obj_transl.to(q.dtype))[..., None])[..., 0]
-        links = torch.cat([rot_l, trans_l[..., None]], dim=-1).transpose(1, 2).reshape(T, 3, 4 * L)
-        posed = rot_o @ links  # (T, 3, 4L): R [R_l | t_l]
-        posed = posed.reshape(T, 3, L, 4) + torch.nn.functional.pad(transl_o[:, :, None, None], (3, 0))
-        pts = (posed.reshape(T * 3, 4 * L) @ self.point_map.to(q.dtype)).reshape(T, 3, -1)
-        return pts.transpose(1, 2).split(self.split, dim=-2)
+        rot_l, trans_l = self.hand.link_frames(q, (rot_o, transl_o))  # posed at the FK's root
+        T, L = rot_l.shape[0], rot_l.shape[1]
+        links = torch.cat([rot_l, trans_l[..., None]], dim=-1).transpose(1, 2).reshape(T * 3, 4 * L)
+        return (links @ self.point_map.to(q.dtype)).reshape(T, 3, -1).transpose(1, 2)
 
     def world_points(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -181,15 +205,10 @@ class RetargetObjective(torch.nn.Module):
         return len(self.near)
 
     def _self_term(self, centres: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
-        """Σ squared overlap of the self-collision pairs (flat centres (N, 3)). Pairs that do not
-        overlap add nothing and have no gradient: they are found without autograd first and
-        only the overlapping ones are gathered again with it (a far smaller backward)."""
+        """Σ squared overlap of the self-collision pairs (flat centres (N, 3)); pairs that do
+        not overlap add nothing and have no gradient (`fused.sphere_overlap`)."""
         ij, reach = self._self_pairs(radii) if self.self_cache is None else self.self_cache
-        with torch.no_grad():
-            hit = torch.nonzero(self._gaps(centres.detach(), ij) < reach).flatten()
-        n = len(reach)
-        ij = torch.cat([ij.index_select(0, hit), ij.index_select(0, hit + n)])
-        return torch.relu(reach.index_select(0, hit) - self._gaps(centres, ij)).square().sum()
+        return sphere_overlap(centres, ij, reach)
 
     def terms(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
               ) -> dict[str, torch.Tensor]:
@@ -204,17 +223,35 @@ class RetargetObjective(torch.nn.Module):
             out["contact"] = zero
         out["lap"] = self.mesh.loss(kp) if self.mesh is not None else zero
         radii = hand.sphere_radii.to(q.dtype)
-        if self.near is not None:  # only spheres near the object can penetrate it
-            pts, r = local.reshape(-1, 3).index_select(0, self.near), self.near_radii.to(q.dtype)
-        else:
-            pts, r = local.reshape(-1, 3), radii.repeat(T)
-        if len(pts):  # (the SDF query has a fixed cost: skip it when no sphere is near)
-            out["pene"] = torch.relu(r + cfg.pene_margin - self.model.sdf(pts)).square().sum() / T
-        else:
-            out["pene"] = zero
+        out["pene"] = self._pene(local.reshape(-1, 3)) / T
         out["self"] = self._self_term(local.reshape(-1, 3), radii) / T if self.has_self else zero
         out["smooth"] = smoothness(q, rot, transl, cfg.transl_scale) / T
         return out
+
+    def _pene(self, local: torch.Tensor) -> torch.Tensor:
+        """Σ relu(r + margin − φ)² over the (near) spheres, flat centres (N, 3) in the object frame."""
+        if self.near is not None:  # only spheres near the object can penetrate it
+            pts, r = local.index_select(0, self.near), self.near_radii.to(local.dtype)
+        else:
+            pts, r = local, self.hand.sphere_radii.to(local.dtype).repeat(self.T)
+        if not len(pts):  # (the SDF query has a fixed cost: skip it when no sphere is near)
+            return local.sum() * 0.0
+        return torch.relu(r + self.cfg.pene_margin - self.model.sdf(pts)).square().sum()
+
+    def loss(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor) -> torch.Tensor:
+        """The weighted total of `forward` with fewer operations, for the iterations: contact
+        and Laplacian terms as one quadratic form (`_fuse_quadratic`), no per-term values."""
+        cfg, T = self.cfg, self.T
+        pts = self._points(q, rot, transl)
+        total = smoothness(q, rot, transl, cfg.transl_scale) * cfg.lambda_smooth
+        if self.quad is not None:
+            total = total + quadratic_form(pts[:, :self.n_quad] - self.quad_ref, self.quad)
+        local = pts[:, self.n_quad:].reshape(-1, 3)
+        if self.near is None or len(self.near):  # nothing near the object: no term at all
+            total = total + cfg.lambda_pene * self._pene(local)
+        if self.has_self:
+            total = total + cfg.lambda_self * self._self_term(local, self.hand.sphere_radii.to(q.dtype))
+        return total / T
 
     def forward(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
                 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -268,7 +305,7 @@ def retarget_solve(hand: RobotHand, init: RobotTrajectory, inputs: RetargetInput
         if cfg.refresh_every > 0 and it % cfg.refresh_every == 0:
             objective.select_near(*params())
         opt.zero_grad(set_to_none=True)
-        loss, _ = objective(*params())
+        loss = objective.loss(*params())
         loss.backward()
         opt.step()
         sched.step()

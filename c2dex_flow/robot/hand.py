@@ -221,9 +221,11 @@ class RobotHand(torch.nn.Module):
         return torch.clamp(q, lim[:, 0], lim[:, 1])
 
     # ------------------------------------------------------------------ kinematics
-    def link_frames(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Link rotations (…, L, 3, 3) and origins (…, L, 3) in the base frame."""
-        return self.tree(self.expand(q))
+    def link_frames(self, q: torch.Tensor, base: tuple[torch.Tensor, torch.Tensor] | None = None
+                    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Link rotations (…, L, 3, 3) and origins (…, L, 3) in the base frame, or posed by
+        `base` = (rot (…, 3, 3), transl (…, 3)) (e.g. the wrist pose)."""
+        return self.tree(self.expand(q), base)
 
     def fk(self, q: torch.Tensor) -> torch.Tensor:
         """Link poses (…, L, 4, 4) in the base frame, in `link_names` order."""

@@ -114,9 +114,15 @@ class KinematicTree(torch.nn.Module):
             trans = trans + matvec(self.rot_o.to(dt), t_j)
         return rot, trans
 
-    def forward(self, q_full: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, q_full: torch.Tensor, base: tuple[torch.Tensor, torch.Tensor] | None = None
+                ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Link frames; with `base` = (rot (…, 3, 3), trans (…, 3)) they are posed by it (the
+        base frame → another frame, composed once at the root instead of on every link)."""
         rot_l, trans_l = self.local(q_full)
         rots, transs = [rot_l[..., :1, :, :]], [trans_l[..., :1, :]]
+        if base is not None:
+            rot_b = base[0][..., None, :, :]
+            rots, transs = [rot_b @ rots[0]], [matvec(rot_b, transs[0]) + base[1][..., None, :]]
         start = 1
         for size in self.level_sizes[1:]:
             sl = slice(start, start + size)
