@@ -273,3 +273,56 @@ def test_a_hand_without_pads_or_keypoints_still_solves(box, tmp_path):
     inputs = RetargetInputs(kp, box, poses, np.ones((T, 5), bool), kp[:, [4, 8, 12, 16, 20]])
     out = retarget_solve(hand, init, inputs, SolveConfig(iterations=5, use_lap=False))
     assert out.q.shape == (T, 16) and not out.contact_active.any()
+
+
+# ---------------------------------------------------------------- fused iteration path
+def test_fused_nodes_match_autograd():
+    """The hand-written backwards (exp map, quadratic form, sphere overlap, smoothness)
+    against torch's numerical gradients, and their values against the plain formulas."""
+    from c2dex_flow.hand.rotation import axis_angle_to_matrix
+    from c2dex_flow.retarget.expmap import ref_exp
+    from c2dex_flow.retarget.fused import quadratic_form, sphere_overlap, temporal_smoothness
+
+    g = torch.Generator().manual_seed(0)
+    f64 = torch.float64
+    ref = axis_angle_to_matrix(torch.randn(6, 3, generator=g, dtype=f64))
+    omega = torch.randn(6, 3, generator=g, dtype=f64)
+    omega[::2] *= 1e-5  # both branches of the series / closed form
+    omega.requires_grad_(True)
+    assert torch.allclose(ref_exp(ref, omega), ref @ axis_angle_to_matrix(omega), atol=1e-14)
+    assert torch.autograd.gradcheck(lambda w: ref_exp(ref, w), (omega,))
+    assert torch.autograd.gradcheck(lambda w: ref_exp(ref.float(), w.float()).double(), (omega,),
+                                    eps=1e-3, atol=1e-3)  # the numpy float32 path
+    h = torch.randn(3, 4, 4, generator=g, dtype=f64)
+    h = h + h.transpose(1, 2)
+    e = torch.randn(3, 4, 3, generator=g, dtype=f64, requires_grad=True)
+    assert torch.autograd.gradcheck(lambda x: quadratic_form(x, h), (e,))
+    centres = (0.05 * torch.randn(10, 3, generator=g, dtype=f64)).requires_grad_(True)
+    ij, reach = torch.arange(10), torch.full((5,), 0.07, dtype=f64)
+    plain = torch.relu(reach - (centres[:5] - centres[5:]).norm(dim=-1)).square().sum()
+    assert float(sphere_overlap(centres, ij, reach).detach()) == pytest.approx(float(plain.detach()), rel=1e-12)
+    assert float(plain) > 0
+    assert torch.autograd.gradcheck(lambda c: sphere_overlap(c, ij, reach), (centres,))
+    q, r, t = (torch.randn(5, *s, generator=g, dtype=f64, requires_grad=True) for s in ((4,), (3, 3), (3,)))
+    assert torch.autograd.gradcheck(lambda *x: temporal_smoothness(*x, 0.05), (q, r, t))
+
+
+def test_fused_loss_equals_the_weighted_terms(box):
+    hand = load_robot_hand("inspire", dtype=torch.float64)
+    q, kp = _motion(hand, T=6)
+    T = len(q)
+    poses = np.tile(np.eye(4), (T, 1, 1))
+    poses[:, :3, 3] = kp[:, 8] + np.array([0.0, 0.0, -0.015])  # index tip inside the box
+    active = np.zeros((T, 5), bool)
+    active[:, 1] = True
+    inputs = RetargetInputs(kp, box, poses, active, kp[:, [4, 8, 12, 16, 20]] + 0.003)
+    objective = RetargetObjective(hand, inputs, SolveConfig())
+    rng = np.random.default_rng(0)
+    rot = torch.as_tensor(np.tile(np.eye(3), (T, 1, 1)) + 0.01 * rng.normal(size=(T, 3, 3)))
+    args = (torch.as_tensor(q), rot, torch.as_tensor(0.002 * rng.normal(size=(T, 3))))
+    for near in (False, True):
+        if near:
+            objective.select_near(*args)
+        total, terms = objective(*args)
+        assert all(float(terms[k]) > 0 for k in ("contact", "lap", "pene", "smooth"))
+        assert float(objective.loss(*args)) == pytest.approx(float(total), rel=1e-10)
