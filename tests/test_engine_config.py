@@ -70,8 +70,8 @@ def test_missing_function_file_and_bad_scope(toy):
     msg = _error(toy, "fn: tasks/toy.py:load", "fn: tasks/missing.py:load")
     assert "tasks.load.fn:" in msg and "missing.py: no such file" in msg
     toy.edit("pipeline.yaml", "fn: tasks/missing.py:load", "fn: tasks/toy.py:load")
-    msg = _error(toy, "scope: aggregate", "scope: global")
-    assert "tasks.summary.scope: expected one of sequence, aggregate, report, got 'global'" in msg
+    msg = _error(toy, "scope: aggregate", "scope: globl")
+    assert "tasks.summary.scope: expected one of sequence, aggregate, report, global, got 'globl'" in msg
 
 
 def test_invalid_yaml_names_the_line(toy):
