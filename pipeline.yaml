@@ -97,7 +97,7 @@ params:
       use_lap: true        # false: "w/o Lap"
       use_contact: true    # false: "w/o CPL"
     dex: {scaling: null, low_pass_alpha: null}     # dex-retargeting (vector = AnyTeleop, DexPilot)
-    geort: {fk_steps: 1000, ik_steps: 500, human_samples: 20000, sides: [right, left]}   # GeoRT-style, once per hand (geort_model)
+    geort: {fk_steps: 2000, ik_steps: 1500, human_samples: 20000, sides: [right, left]}   # GeoRT-style, once per hand (geort_model)
 
 variants:
   full: {}
