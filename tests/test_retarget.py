@@ -300,7 +300,8 @@ def test_fused_nodes_match_autograd():
     centres = (0.05 * torch.randn(10, 3, generator=g, dtype=f64)).requires_grad_(True)
     ij, reach = torch.arange(10), torch.full((5,), 0.07, dtype=f64)
     plain = torch.relu(reach - (centres[:5] - centres[5:]).norm(dim=-1)).square().sum()
-    assert float(sphere_overlap(centres, ij, reach).detach()) == pytest.approx(float(plain.detach()), rel=1e-12)
+    value = float(sphere_overlap(centres, ij, reach).detach())
+    assert value == pytest.approx(float(plain.detach()), rel=1e-12)
     assert float(plain) > 0
     assert torch.autograd.gradcheck(lambda c: sphere_overlap(c, ij, reach), (centres,))
     q, r, t = (torch.randn(5, *s, generator=g, dtype=f64, requires_grad=True) for s in ((4,), (3, 3), (3,)))
@@ -326,3 +327,30 @@ def test_fused_loss_equals_the_weighted_terms(box):
         total, terms = objective(*args)
         assert all(float(terms[k]) > 0 for k in ("contact", "lap", "pene", "smooth"))
         assert float(objective.loss(*args)) == pytest.approx(float(total), rel=1e-10)
+
+
+def test_self_collision_prefilter_is_exact(box):
+    """Between refreshes the self-collision term skips candidate pairs whose frame's spheres
+    moved less than the pair's slack: the same value and gradient as checking every candidate."""
+    from c2dex_flow.retarget.fused import sphere_overlap
+
+    hand = load_robot_hand("inspire", dtype=torch.float64)
+    g = torch.Generator().manual_seed(3)
+    T = 8
+    lo, hi = hand.limits[:, 0], hand.limits[:, 1]
+    qa = lo + (hi - lo) * torch.rand(T, len(lo), generator=g, dtype=torch.float64)
+    qb = (qa + 0.3 * torch.randn(T, len(lo), generator=g, dtype=torch.float64)).clamp(lo, hi)
+    kp = hand.keypoints(qa).positions.numpy()
+    poses = np.tile(np.eye(4), (T, 1, 1))
+    poses[:, :3, 3] = [1.0, 0.0, 0.0]  # the object far away: only self-collision
+    inputs = RetargetInputs(kp, box, poses, np.zeros((T, 5), bool), np.zeros((T, 5, 3)))
+    objective = RetargetObjective(hand, inputs, SolveConfig())
+    rot, transl = torch.eye(3, dtype=torch.float64).expand(T, 3, 3), torch.zeros(T, 3, dtype=torch.float64)
+    objective.select_near(qa, rot, transl)
+    centres = objective.points_in_object(qb, rot, transl)[2].reshape(-1, 3).detach().requires_grad_(True)
+    fast = objective._self_term(centres, hand.sphere_radii)
+    full = sphere_overlap(centres, *objective.self_cache)
+    assert float(full.detach()) > 0
+    assert float(fast.detach()) == pytest.approx(float(full.detach()), rel=1e-12)
+    (g_fast,), (g_full,) = torch.autograd.grad(fast, centres), torch.autograd.grad(full, centres)
+    assert torch.allclose(g_fast, g_full)

@@ -118,6 +118,7 @@ class RetargetObjective(torch.nn.Module):
         self.near_radii: torch.Tensor | None = None
         self.near_self: torch.Tensor | None = None
         self.self_cache: tuple[torch.Tensor, torch.Tensor] | None = None
+        self.self_ref: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
     def _fuse_quadratic(self, dt: torch.dtype) -> None:
         """L_contact and L_Lap as one quadratic form per frame over e = (pads − targets,
@@ -200,15 +201,29 @@ class RetargetObjective(torch.nn.Module):
         if self.has_self:  # distances: any frame serves
             self.near_self = self.self_cache = None
             ij, reach = self._self_pairs(self.hand.sphere_radii.to(q.dtype))
-            self.near_self = torch.nonzero(self._gaps(local, ij) < reach + self.cfg.near_band).flatten()
+            gaps = self._gaps(local, ij)
+            self.near_self = torch.nonzero(gaps < reach + self.cfg.near_band).flatten()
             self.self_cache = self._self_pairs(self.hand.sphere_radii.to(q.dtype))
+            # for the per-iteration prefilter: centres now, each candidate's frame and slack
+            S = len(self.hand.sphere_radii)
+            first = self.self_cache[0][:len(self.near_self)]
+            self.self_ref = (local.clone(), torch.div(first, S, rounding_mode="floor"),
+                             0.5 * (gaps.index_select(0, self.near_self) - self.self_cache[1]))
         return len(self.near)
 
     def _self_term(self, centres: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
         """Σ squared overlap of the self-collision pairs (flat centres (N, 3)); pairs that do
         not overlap add nothing and have no gradient (`fused.sphere_overlap`)."""
-        ij, reach = self._self_pairs(radii) if self.self_cache is None else self.self_cache
-        return sphere_overlap(centres, ij, reach)
+        if self.self_cache is None:
+            return sphere_overlap(centres, *self._self_pairs(radii))
+        ij, reach = self.self_cache
+        ref, frame, slack = self.self_ref
+        with torch.no_grad():  # a pair can overlap only if its frame's spheres moved by more
+            moved = (centres.detach() - ref).square().sum(-1).reshape(self.T, -1).amax(1).sqrt()
+            keep = torch.nonzero(slack < moved.index_select(0, frame)).flatten()  # than its slack
+        n = len(reach)
+        ij = torch.cat([ij.index_select(0, keep), ij.index_select(0, keep + n)])
+        return sphere_overlap(centres, ij, reach.index_select(0, keep))
 
     def terms(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
               ) -> dict[str, torch.Tensor]:
