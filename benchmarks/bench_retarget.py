@@ -1,7 +1,9 @@
 """Retargeting benchmark on one SynthHOI sequence (perception track + its stable contacts):
 
 - `retarget_solve`: time per sequence and per iteration, and the ratio of one iteration to one
-  bare robot FK forward+backward (keypoints of every frame) on the same frames (goal ≤ 2);
+  bare robot FK forward+backward (keypoints of every frame) on the same frames (goal ≤ 2),
+  also measured with the two interleaved round by round (`*_interleaved`, the robust one on a
+  shared machine);
 - `retarget_init` time per frame against dex-retargeting's vector and DexPilot per-frame
   times on the same trajectory (goal: faster).
 
@@ -52,6 +54,33 @@ def bare_fk_ms(hand, frames: int, repeats: int) -> tuple[float, float]:
 
 
 
+def interleaved_ms(hand, init, inputs, rounds: int) -> tuple[float, float]:
+    """Median thread-CPU ms of one solve iteration (as in `retarget_solve`: near-set refresh
+    every 10, the fused loss, backward, Adam) and of one bare FK forward+backward, the two
+    alternating round by round, so a shared machine's load shifts both alike."""
+    from c2dex_flow.retarget.solve import RetargetObjective, params_from
+
+    cfg = SolveConfig()
+    objective = RetargetObjective(hand, inputs, cfg)
+    params = params_from(hand, init, cfg.transl_scale)
+    opt = torch.optim.Adam(params.parameters(), lr=cfg.lr, fused=True)
+    q = hand.rest_pose().expand(len(init.q), -1).clone().requires_grad_(True)
+    solve, bare = [], []
+    for i in range(rounds + 10):
+        start = time.thread_time()
+        if i % cfg.refresh_every == 0:
+            objective.select_near(*params())
+        opt.zero_grad(set_to_none=True)
+        objective.loss(*params()).backward()
+        opt.step()
+        mid = time.thread_time()
+        hand.keypoints(q).positions.sum().backward()
+        if i >= 10:
+            solve.append(mid - start)
+            bare.append(time.thread_time() - mid)
+    return 1e3 * statistics.median(solve), 1e3 * statistics.median(bare)
+
+
 def sequence(seed: int):
     human = load_human_hand("anny")
     with tempfile.TemporaryDirectory(prefix="c2dex-ret-") as tmp:
@@ -75,6 +104,7 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=3000)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--rounds", type=int, default=1000, help="interleaved iteration/FK rounds")
     parser.add_argument("--out", default="results/bench/retarget.json")
     args = parser.parse_args()
     with torch_threads(1):
@@ -93,6 +123,7 @@ def main() -> None:
         per_it = 1e3 * statistics.median(s.info["seconds"] / args.iterations for s in solves)
         per_it_cpu = 1e3 * statistics.median(s.info["cpu_seconds"] / args.iterations for s in solves)
         bare, bare_cpu = bare_fk_ms(hand, T, 50)
+        inter_it, inter_bare = interleaved_ms(hand, init, inputs, args.rounds)
         dex = {m: statistics.median(dex_retarget(hand, inputs.human_keypoints, m).info["ms_per_frame"]
                                     for _ in range(args.repeats)) for m in ("vector", "dexpilot")}
     init_ms = 1e3 * statistics.median(init_s) / T
@@ -106,6 +137,9 @@ def main() -> None:
         "iteration_to_bare_fk_ratio": round(per_it / bare, 2), "goal_ratio": 2.0,
         "per_iteration_cpu_ms": round(per_it_cpu, 3), "bare_fk_fwd_bwd_cpu_ms": round(bare_cpu, 3),
         "iteration_to_bare_fk_ratio_cpu": round(per_it_cpu / bare_cpu, 2),
+        "interleaved_rounds": args.rounds, "interleaved_iteration_cpu_ms": round(inter_it, 3),
+        "interleaved_bare_fk_cpu_ms": round(inter_bare, 3),
+        "iteration_to_bare_fk_ratio_interleaved": round(inter_it / inter_bare, 2),
         "retarget_init_ms_per_frame": round(init_ms, 3),
         "dex_retargeting_vector_ms_per_frame": round(dex["vector"], 3),
         "dex_retargeting_dexpilot_ms_per_frame": round(dex["dexpilot"], 3),
