@@ -97,7 +97,13 @@ def test_table_iii_from_the_ground_truth(project):
     # whose solves do not depend on its settings
     models = list((project.root / "cache/objects/geort_model").glob("*/*/geort_right.pt"))
     assert len(models) == 1
+    def solve_keys(*args):
+        return {s["variant"]: s["key"] for s in project.status("table-retarget", *args)
+                if s["task"] == "gt_retarget_solve"}
+
+    before = solve_keys(*SHORT)
     other = [*SHORT, "--set", "retarget.geort.ik_steps=21"]
-    changed = {s["variant"] for s in project.status("table-retarget", *other)
-               if s["task"] == "gt_retarget_solve" and s["state"] != "done"}
-    assert changed == {"geort"}
+    run = project.c2dex("run", "table-retarget", "-j", "2", *other, timeout=900)
+    assert " 0 failed, 0 skipped" in run.stdout
+    after = solve_keys(*other)
+    assert {v for v in before if before[v] != after[v]} == {"geort"}
