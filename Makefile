@@ -32,8 +32,8 @@ lint: setup
 # the whole method on a small SynthHOI set: all four tables and every sequence's report, in the
 # quick profile (fewer iterations, a smaller RL budget; the table captions say so)
 QUICK := --set tables.profile=quick --set hoi.iterations=300 --set retarget.solve.iterations=600 \
-	--set sim.ppo.iterations=8 --set sim.env.num_envs=8 --set retarget.geort.fk_steps=300 \
-	--set retarget.geort.ik_steps=150
+	--set sim.ppo.iterations=8 --set sim.env.num_envs=8 --set retarget.geort.fk_steps=400 \
+	--set retarget.geort.ik_steps=300 --set retarget.geort.human_samples=5000 --set 'retarget.geort.sides=[right]'
 demo: setup
 	$(C2DEX) synth --out data/synth --n 4 --seed 0 --difficulty medium
 	MUJOCO_GL=egl $(C2DEX) run tables --dataset synth -j 2 $(QUICK)

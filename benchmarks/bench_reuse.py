@@ -23,8 +23,9 @@ from c2dex_flow.flow.planner import Session
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO_SETS = ["tables.profile=quick", "hoi.iterations=300", "retarget.solve.iterations=600",
-             "sim.ppo.iterations=8", "sim.env.num_envs=8", "retarget.geort.fk_steps=300",
-             "retarget.geort.ik_steps=150"]                    # the Makefile's QUICK profile
+             "sim.ppo.iterations=8", "sim.env.num_envs=8", "retarget.geort.fk_steps=400",
+             "retarget.geort.ik_steps=300", "retarget.geort.human_samples=5000",
+             "retarget.geort.sides=[right]"]                    # the Makefile's QUICK profile
 ALLOWED = {"retarget_solve", "gt_retarget_solve", "retarget_eval", "gt_retarget_eval", "replay",
            "rl_refine", "table_e2e", "table_ablation", "table_retarget"}
 

@@ -6,11 +6,11 @@ functions read artifacts, call it, and write the robot trajectory (`robot.parque
 `retarget.method` is c2dex | anyteleop | dexpilot | geort (variants switch it).
 """
 
-import json
-from pathlib import Path
 
 import numpy as np
+from c2dex_tasks.provenance import generator
 
+from c2dex_flow.flow.errors import NotAvailable
 from c2dex_flow.hand import load_track_hand
 from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
 from c2dex_flow.io.hoi import read_hoi
@@ -23,11 +23,13 @@ from c2dex_flow.retarget.baselines import (
     GeoRTConfig,
     dex_retarget,
     geort_retarget,
+    load_geort,
     save_geort,
-    train_geort,
+    train_geort_hand,
 )
 from c2dex_flow.retarget.contacts import robot_pads, vertex_fingers
 from c2dex_flow.robot import load_robot_hand
+from c2dex_flow.robot.errors import RobotDescriptionError
 from c2dex_flow.runtime import torch_threads
 
 METHODS = ("c2dex", "anyteleop", "dexpilot", "geort")
@@ -54,6 +56,44 @@ def _robot(ctx, track):
 def _targets(artifact):
     t = artifact.table("targets")
     return t["frame"], t["vertex"], t["target"].reshape(-1, 3)
+
+
+def geort_model(ctx):
+    """GeoRT trained once per robot hand (global scope: no sequence, shared by every dataset) on
+    the human hand model's range of motion, one model per side in `retarget.geort.sides`
+    (`geort_<side>.pt`: a state dict, read back with `torch.load(weights_only=True)`).
+    Unavailable unless `retarget.method` is geort, so other methods never wait for it."""
+    if ctx.params["retarget.method"] != "geort":
+        raise NotAvailable("retarget.method is not geort")
+    settings = dict(ctx.params["retarget.geort"])
+    sides = settings.pop("sides")
+    cfg = GeoRTConfig(**settings)
+    with torch_threads(1):
+        for side in sides:
+            try:
+                hand = load_robot_hand(ctx.params["retarget.hand"], side=side)
+            except RobotDescriptionError as exc:  # e.g. a right-only hand: that side has no model
+                ctx.out.info[side] = f"no model: {exc}"
+                continue
+            model = train_geort_hand(hand, cfg)
+            save_geort(model, ctx.out.path(_geort_file(side)))
+            ctx.out.info[side] = {"hand": hand.name, "human_samples": cfg.human_samples}
+
+
+def _geort_file(side: str) -> str:
+    return f"geort_{side}.pt"
+
+
+def _geort(ctx, hand):
+    """The trained GeoRT model of `hand`'s side from the `geort_model` input."""
+    artifact = ctx.input("geort_model")
+    if artifact is None:
+        raise ValueError("retarget.method is geort but the geort_model input is unavailable")
+    name = _geort_file(hand.side)
+    if name not in artifact.files():
+        raise ValueError(f"geort_model has no model for the {hand.side} hand (trained: "
+                         f"{', '.join(artifact.files())}); add it to retarget.geort.sides")
+    return load_geort(artifact.file(name), hand)
 
 
 def retarget_init_task(ctx):
@@ -98,10 +138,8 @@ def _solve(ctx, track_input: str, contacts_input: str, init_input: str) -> None:
             kind = "vector" if method == "anyteleop" else "dexpilot"
             traj = dex_retarget(hand, inputs.human_keypoints, kind,
                                 DexRetargetConfig(**ctx.params["retarget.dex"]), fps=track.fps)
-        else:  # trained on this sequence's human keypoints (see docs/retarget.md)
-            model = train_geort(hand, inputs.human_keypoints, GeoRTConfig(**ctx.params["retarget.geort"]))
-            save_geort(model, ctx.out.path("geort.pt"))
-            traj = geort_retarget(model, hand, inputs.human_keypoints, fps=track.fps)
+        else:  # inference only: the model is trained once per hand (geort_model)
+            traj = geort_retarget(_geort(ctx, hand), hand, inputs.human_keypoints, fps=track.fps)
         # the same per-frame active contacts for every method: stable-contact fingers the robot has
         traj.contact_active = inputs.contact_active & (robot_pads(hand) >= 0)[None]
     write_robot_traj(ctx.out, traj)
@@ -116,15 +154,6 @@ def retarget_eval(ctx):
 def gt_retarget_eval(ctx):
     """`retarget_eval` of the robot trajectory retargeted from the ground-truth HOI."""
     return _evaluate(ctx, "gt_retarget_solve")
-
-
-def _generator(ctx) -> str:
-    """What made the sequence: SynthHOI's `gt/meta.json` `generator`, else the dataset adapter."""
-    gt = ctx.source.files.get("gt")
-    meta = Path(gt) / "meta.json" if gt else None
-    if meta is not None and meta.is_file():
-        return str(json.loads(meta.read_text()).get("generator", "unknown"))
-    return f"{ctx.source.adapter} adapter"
 
 
 def _evaluate(ctx, solve_input: str) -> dict:
@@ -142,7 +171,7 @@ def _evaluate(ctx, solve_input: str) -> dict:
             out.normals.numpy().astype(np.float64), vertex_fingers(human.weights.numpy()))
         model = ObjectModel.from_trimesh(gt.object.mesh, name=gt.object.name)
         m = retarget_metrics(hand, traj, model, gt.object.poses, mask, point, normal)
-    return {"table": {"method": [traj.method], "generator": [_generator(ctx)],
+    return {"table": {"method": [traj.method], "generator": [generator(ctx.source)],
                       **{k: np.array([float(v)]) for k, v in vars(m).items()}}}
 
 
@@ -171,8 +200,10 @@ def _method_table(ctx, eval_input: str, stem: str, source: str) -> None:
     rows = method_means(per_seq, TABLE_COLUMNS, order=METHOD_ORDER)
     caption = (f"Retargeting to the robot hand '{ctx.params['retarget.hand']}' from the {source} of "
                f"dataset '{ctx.dataset}' "
-               f"({len(seqs)} sequences, generator {', '.join(sorted(generators))}); means over "
-               "sequences, n = sequences averaged.")
+               f"({len(seqs)} sequences, generator {', '.join(sorted(generators))}; "
+               f"{ctx.params['tables.profile']} profile: retargeting "
+               f"{ctx.params['retarget.solve.iterations']} iterations); means over sequences, "
+               "n = sequences averaged.")
     header = ["method", "n_seq", *TABLE_COLUMNS]
     ctx.out.write_csv(f"{stem}.csv", header, rows)
     ctx.out.path(f"{stem}.md").write_text(markdown_table(HEADER_MD, rows, caption))

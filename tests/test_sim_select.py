@@ -20,8 +20,9 @@ def _executed(offset: float, status: str = "complete") -> Executed:
 
 
 def _reference() -> Reference:
-    return Reference(np.zeros((T, 1)), ["j"], np.zeros((T, 1)), np.tile(np.eye(3), (T, 1, 1)), np.zeros((T, 3)),
-                     np.tile(np.eye(3), (T, 1, 1)), np.zeros((T, 3)), np.zeros((T, 5), bool), 30.0)
+    eye = np.tile(np.eye(3), (T, 1, 1))
+    return Reference(np.zeros((T, 1)), ["j"], np.zeros((T, 1)), eye, np.zeros((T, 3)), eye, np.zeros((T, 3)),
+                     np.zeros((T, 5), bool), 30.0)
 
 
 def test_tracking_error_is_the_mean_distance_and_invalid_is_infinite():

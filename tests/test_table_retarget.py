@@ -40,12 +40,17 @@ def known_eval(ctx):
 '''
 
 
+BUDGET = ["retarget.hand", "tables.profile", "retarget.solve.iterations"]
+
+
 def _pipeline(root: Path) -> dict:
     methods = ["full", "dexpilot", "anyteleop", "geort"]
     return {
         "paths": {"tasks": "tasks", "datasets": "datasets", "cache": "cache", "results": "results"},
         "datasets": {"fixture": {"adapter": "toy", "root": "data"}},
-        "params": {"retarget": {"hand": "inspire", "method": "c2dex", "solve": {"use_lap": True}}},
+        "params": {"retarget": {"hand": "inspire", "method": "c2dex",
+                                "solve": {"use_lap": True, "iterations": 5}},
+                   "tables": {"profile": "quick"}},
         "variants": {"full": {}, "dexpilot": {"retarget.method": "dexpilot"},
                      "anyteleop": {"retarget.method": "anyteleop"}, "geort": {"retarget.method": "geort"},
                      "wo_lap": {"retarget.solve.use_lap": False}},
@@ -55,11 +60,11 @@ def _pipeline(root: Path) -> dict:
             "retarget_eval": {"fn": "tasks/known.py:known_eval", "inputs": ["source"],
                               "params": ["retarget.method", "retarget.solve.use_lap"]},
             "table_retarget": {"fn": "tasks/retarget.py:table_retarget", "scope": "report",
-                               "inputs": ["gt_retarget_eval"], "params": ["retarget.hand"],
+                               "inputs": ["gt_retarget_eval"], "params": BUDGET,
                                "export": {f"table_retarget.{x}": f"results/{{dataset}}/table_retarget.{x}"
                                           for x in ("csv", "md", "tex")}},
             "retarget_table": {"fn": "tasks/retarget.py:retarget_table", "scope": "report",
-                               "inputs": ["retarget_eval"], "params": ["retarget.hand"],
+                               "inputs": ["retarget_eval"], "params": BUDGET,
                                "export": {"table_retarget_solved.csv":
                                           "results/{dataset}/table_retarget_solved.csv"}},
         },
@@ -73,7 +78,8 @@ def _pipeline(root: Path) -> dict:
 def project(tmp_path_factory) -> ToyProject:
     root = tmp_path_factory.mktemp("table3")
     (root / "tasks").mkdir()
-    shutil.copy(ROOT / "tasks" / "retarget.py", root / "tasks" / "retarget.py")  # the real tasks
+    for name in ("retarget.py", "provenance.py"):  # the real tasks
+        shutil.copy(ROOT / "tasks" / name, root / "tasks" / name)
     (root / "tasks" / "known.py").write_text(KNOWN)
     shutil.copytree(ROOT / "examples" / "toy" / "datasets", root / "datasets")
     (root / "data").mkdir()
@@ -101,7 +107,8 @@ def test_table_retarget_runs_its_own_variants_with_known_means(project):
         assert float(r["e_align_deg"]) == pytest.approx(1.0)
         assert float(r["d_pen_max_mm"]) == pytest.approx(1.0 if r["method"] == "geort" else 2.0)
     md = (out / "table_retarget.md").read_text()
-    assert "dataset 'fixture' (3 sequences, generator fixture-v1)" in md
+    assert ("dataset 'fixture' (3 sequences, generator fixture-v1; quick profile: retargeting 5 "
+            "iterations)") in md
     assert "| geort | 3 | 41.00 | 1.00 | 1.00 |" in md
     tex = (out / "table_retarget.tex").read_text()
     assert tex.splitlines()[1] == r"\begin{tabular}{lrrrr}" and tex.rstrip().endswith(r"\end{tabular}")

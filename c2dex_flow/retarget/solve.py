@@ -13,6 +13,10 @@ Starting from `retarget_init`, all frames at once, Adam minimises
 
 Every term is a mean over frames of per-frame sums. Joints stay inside their limits by the
 sigmoid parameterisation of `MotionParams`.
+
+Every point is computed in the object's frame of its frame (one FK, the object pose folded
+into the wrist pose): the SDF reads it as it is, and the other terms are distances, so their
+targets (contact targets, human keypoints) are moved into that frame once, at set-up.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ from c2dex_flow.robot import RobotHand
 
 from .config import SolveConfig
 from .contacts import robot_pads
-from .frames import to_local
+from .fused import quadratic_form, sphere_overlap
 from .init import motion_trajectory, smoothness
 from .laplacian import InteractionMesh
 from .params import MotionParams
@@ -80,7 +84,8 @@ class RetargetObjective(torch.nn.Module):
         active = np.asarray(inputs.contact_active, bool) & (pads >= 0)[None]
         self.register_buffer("pad_index", torch.as_tensor(pads[with_pad], dtype=torch.long))
         self.register_buffer("active", torch.as_tensor(active[:, with_pad], dtype=dt))
-        self.register_buffer("targets", torch.as_tensor(inputs.contact_targets[:, with_pad], dtype=dt))
+        targets = _to_object(inputs.contact_targets[:, with_pad], inputs.object_poses)
+        self.register_buffer("targets", torch.as_tensor(targets, dtype=dt))
         self.active_np = active
         # interaction mesh: mapped keypoints, then the posed canonical object points
         self.kp_index = torch.nonzero(hand.keypoint_mask).flatten()
@@ -89,9 +94,11 @@ class RetargetObjective(torch.nn.Module):
             inputs.object_poses[:, None, :3, 3]
         self.register_buffer("object_points", torch.as_tensor(posed, dtype=dt))
         self.mesh = None
-        if config.use_lap:
+        if config.use_lap:  # topology and weights from the world frame; the loss is invariant
             human = np.concatenate([inputs.human_keypoints[:, self.kp_index.numpy()], posed], 1)
             self.mesh = InteractionMesh(human, len(self.kp_index), dt)
+            local = _to_object(inputs.human_keypoints[:, self.kp_index.numpy()], inputs.object_poses)
+            self.mesh.human = torch.as_tensor(local, dtype=dt)
         pairs = hand.self_collision_pairs
         self.has_self = len(pairs) > 0
         self.register_buffer("pair_i", pairs[:, 0].contiguous())
@@ -106,10 +113,33 @@ class RetargetObjective(torch.nn.Module):
         self.split = [len(x) for x in links]
         self.register_buffer("point_map", _point_map(self.point_link, self.point_offset,
                                                      len(hand.link_names)))
+        self._fuse_quadratic(dt)
         self.near: torch.Tensor | None = None
         self.near_radii: torch.Tensor | None = None
         self.near_self: torch.Tensor | None = None
         self.self_cache: tuple[torch.Tensor, torch.Tensor] | None = None
+        self.self_ref: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+
+    def _fuse_quadratic(self, dt: torch.dtype) -> None:
+        """L_contact and L_Lap as one quadratic form per frame over e = (pads − targets,
+        keypoints − human keypoints): (T, M, M) block diagonal λ_contact·diag(active) and
+        λ_Lap·LᵀL, with the references (T, M, 3); None when both terms are off."""
+        cfg, n_pad, T = self.cfg, len(self.pad_index), self.T
+        n_kp = len(self.kp_index)
+        self.n_quad = n_pad + n_kp
+        contact = cfg.use_contact and bool(self.active_np.any())
+        if not contact and self.mesh is None:
+            self.quad = self.quad_ref = None
+            return
+        quad = torch.zeros(T, self.n_quad, self.n_quad, dtype=dt)
+        ref = torch.zeros(T, self.n_quad, 3, dtype=dt)
+        if contact:
+            quad[:, :n_pad, :n_pad] = cfg.lambda_contact * torch.diag_embed(self.active)
+            ref[:, :n_pad] = self.targets
+        if self.mesh is not None:
+            quad[:, n_pad:, n_pad:] = cfg.lambda_lap * self.mesh._gram
+            ref[:, n_pad:] = self.mesh.human
+        self.quad, self.quad_ref = quad, ref
 
     def select_all(self) -> None:
         """Every sphere and self-collision pair again (e.g. for the final terms)."""
@@ -134,42 +164,72 @@ class RetargetObjective(torch.nn.Module):
         a, b = spheres.index_select(0, ij).chunk(2)
         return (a - b).square().sum(-1).clamp_min(1e-12).sqrt()
 
+    def points_in_object(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
+                         ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Pads, keypoints and sphere centres (T, ·, 3) in each frame's object frame (`_points`)."""
+        return self._points(q, rot, transl).split(self.split, dim=-2)
+
+    def _points(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor) -> torch.Tensor:
+        """Pads, keypoints and sphere centres, in that order, (T, P, 3) in each frame's object frame, from one
+        FK: the wrist pose seen from the object, R_oᵀ R_w and R_oᵀ (t_w − t_o), poses the FK's root
+        link, then one matrix product of the (T, 3, 4L) link transforms with the constant
+        (4L, P) point map gives every point (instead of a 3×3 product per point)."""
+        obj_rot_t = self.obj_rot.to(q.dtype).transpose(1, 2)
+        rot_o = obj_rot_t @ rot
+        transl_o = (obj_rot_t @ (transl - self.obj_transl.to(q.dtype))[..., None])[..., 0]
+        rot_l, trans_l = self.hand.link_frames(q, (rot_o, transl_o))  # posed at the FK's root
+        T, L = rot_l.shape[0], rot_l.shape[1]
+        links = torch.cat([rot_l, trans_l[..., None]], dim=-1).transpose(1, 2).reshape(T * 3, 4 * L)
+        return (links @ self.point_map.to(q.dtype)).reshape(T, 3, -1).transpose(1, 2)
+
     def world_points(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Pads, keypoints and sphere centres (T, ·, 3) in the world frame, from one FK: the wrist
-        pose is applied to the (T, 3, 4L) link transforms, then one matrix product with the
-        constant (4L, P) point map gives every point (instead of a 3×3 product per point)."""
-        rot_l, trans_l = self.hand.link_frames(q)
-        T, L = rot_l.shape[0], rot_l.shape[1]
-        links = torch.cat([rot_l, trans_l[..., None]], dim=-1).transpose(1, 2).reshape(T, 3, 4 * L)
-        world = rot @ links  # (T, 3, 4L): R_wrist [R_l | t_l]
-        world = world.reshape(T, 3, L, 4) + torch.nn.functional.pad(transl[:, :, None, None], (3, 0))
-        pts = (world.reshape(T * 3, 4 * L) @ self.point_map.to(q.dtype)).reshape(T, 3, -1)
-        return pts.transpose(1, 2).split(self.split, dim=-2)
+        """`points_in_object` in the world frame (pads, keypoints, sphere centres)."""
+        dt = q.dtype
+        return tuple(p @ self.obj_rot.to(dt).transpose(1, 2) + self.obj_transl.to(dt)[:, None]
+                     for p in self.points_in_object(q, rot, transl))
 
     @torch.no_grad()
     def select_near(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor) -> int:
         """Keep the (frame, sphere) pairs whose sphere is within `near_band` of the object's
         surface (+ its radius) for the penetration term; returns how many."""
-        centres = self.world_points(q, rot, transl)[2]
-        local = to_local(centres, self.obj_rot, self.obj_transl).reshape(-1, 3)
+        local = self.points_in_object(q, rot, transl)[2].reshape(-1, 3)
         radii = self.hand.sphere_radii.to(q.dtype).repeat(self.T)
         near = self.model.sdf(local) < radii + self.cfg.pene_margin + self.cfg.near_band
         self.near = torch.nonzero(near).flatten()
         self.near_radii = radii.index_select(0, self.near)
-        if self.has_self:
+        if self.has_self:  # distances: any frame serves
             self.near_self = self.self_cache = None
-            sph = centres.reshape(-1, 3)  # distances: the world frame serves as well as the base
             ij, reach = self._self_pairs(self.hand.sphere_radii.to(q.dtype))
-            self.near_self = torch.nonzero(self._gaps(sph, ij) < reach + self.cfg.near_band).flatten()
+            gaps = self._gaps(local, ij)
+            self.near_self = torch.nonzero(gaps < reach + self.cfg.near_band).flatten()
             self.self_cache = self._self_pairs(self.hand.sphere_radii.to(q.dtype))
+            # for the per-iteration prefilter: centres now, each candidate's frame and slack
+            S = len(self.hand.sphere_radii)
+            first = self.self_cache[0][:len(self.near_self)]
+            self.self_ref = (local.clone(), torch.div(first, S, rounding_mode="floor"),
+                             0.5 * (gaps.index_select(0, self.near_self) - self.self_cache[1]))
         return len(self.near)
+
+    def _self_term(self, centres: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
+        """Σ squared overlap of the self-collision pairs (flat centres (N, 3)); pairs that do
+        not overlap add nothing and have no gradient (`fused.sphere_overlap`)."""
+        if self.self_cache is None:
+            return sphere_overlap(centres, *self._self_pairs(radii))
+        ij, reach = self.self_cache
+        ref, frame, slack = self.self_ref
+        with torch.no_grad():  # a pair can overlap only if its frame's spheres moved by more
+            moved = (centres.detach() - ref).square().sum(-1).reshape(self.T, -1).amax(1).sqrt()
+            keep = torch.nonzero(slack < moved.index_select(0, frame)).flatten()  # than its slack
+        n = len(reach)
+        ij = torch.cat([ij.index_select(0, keep), ij.index_select(0, keep + n)])
+        return sphere_overlap(centres, ij, reach.index_select(0, keep))
 
     def terms(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
               ) -> dict[str, torch.Tensor]:
         """Each (unweighted) term for wrist pose (rot, transl) and joints q, all (T, …)."""
         hand, cfg, T = self.hand, self.cfg, self.T
-        pad, kp, centres = self.world_points(q, rot, transl)  # one FK for every point set
+        pad, kp, local = self.points_in_object(q, rot, transl)  # one FK for every point set
         out: dict[str, torch.Tensor] = {}
         zero = q.sum() * 0.0
         if cfg.use_contact and self.active_np.any():
@@ -178,20 +238,35 @@ class RetargetObjective(torch.nn.Module):
             out["contact"] = zero
         out["lap"] = self.mesh.loss(kp) if self.mesh is not None else zero
         radii = hand.sphere_radii.to(q.dtype)
-        local = to_local(centres, self.obj_rot, self.obj_transl)
-        if self.near is not None:  # only spheres near the object can penetrate it
-            pts, r = local.reshape(-1, 3).index_select(0, self.near), self.near_radii.to(q.dtype)
-        else:
-            pts, r = local.reshape(-1, 3), radii.repeat(T)
-        depth = torch.relu(r + cfg.pene_margin - self.model.sdf(pts))
-        out["pene"] = depth.square().sum() / T
-        if self.has_self:
-            ij, reach = self._self_pairs(radii) if self.self_cache is None else self.self_cache
-            out["self"] = torch.relu(reach - self._gaps(centres.reshape(-1, 3), ij)).square().sum() / T
-        else:
-            out["self"] = zero
+        out["pene"] = self._pene(local.reshape(-1, 3)) / T
+        out["self"] = self._self_term(local.reshape(-1, 3), radii) / T if self.has_self else zero
         out["smooth"] = smoothness(q, rot, transl, cfg.transl_scale) / T
         return out
+
+    def _pene(self, local: torch.Tensor) -> torch.Tensor:
+        """Σ relu(r + margin − φ)² over the (near) spheres, flat centres (N, 3) in the object frame."""
+        if self.near is not None:  # only spheres near the object can penetrate it
+            pts, r = local.index_select(0, self.near), self.near_radii.to(local.dtype)
+        else:
+            pts, r = local, self.hand.sphere_radii.to(local.dtype).repeat(self.T)
+        if not len(pts):  # (the SDF query has a fixed cost: skip it when no sphere is near)
+            return local.sum() * 0.0
+        return torch.relu(r + self.cfg.pene_margin - self.model.sdf(pts)).square().sum()
+
+    def loss(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor) -> torch.Tensor:
+        """The weighted total of `forward` with fewer operations, for the iterations: contact
+        and Laplacian terms as one quadratic form (`_fuse_quadratic`), no per-term values."""
+        cfg, T = self.cfg, self.T
+        pts = self._points(q, rot, transl)
+        total = smoothness(q, rot, transl, cfg.transl_scale) * cfg.lambda_smooth
+        if self.quad is not None:
+            total = total + quadratic_form(pts[:, :self.n_quad] - self.quad_ref, self.quad)
+        local = pts[:, self.n_quad:].reshape(-1, 3)
+        if self.near is None or len(self.near):  # nothing near the object: no term at all
+            total = total + cfg.lambda_pene * self._pene(local)
+        if self.has_self:
+            total = total + cfg.lambda_self * self._self_term(local, self.hand.sphere_radii.to(q.dtype))
+        return total / T
 
     def forward(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
                 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -200,6 +275,11 @@ class RetargetObjective(torch.nn.Module):
         total = (c.lambda_contact * t["contact"] + c.lambda_lap * t["lap"] + c.lambda_pene * t["pene"]
                  + c.lambda_self * t["self"] + c.lambda_smooth * t["smooth"])
         return total, t
+
+
+def _to_object(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """World points (T, K, 3) in each frame's object frame (poses (T, 4, 4) object → world)."""
+    return np.einsum("tki,tij->tkj", points - poses[:, None, :3, 3], poses[:, :3, :3])
 
 
 def _point_map(link: torch.Tensor, offset: torch.Tensor, n_links: int) -> torch.Tensor:
@@ -240,7 +320,7 @@ def retarget_solve(hand: RobotHand, init: RobotTrajectory, inputs: RetargetInput
         if cfg.refresh_every > 0 and it % cfg.refresh_every == 0:
             objective.select_near(*params())
         opt.zero_grad(set_to_none=True)
-        loss, _ = objective(*params())
+        loss = objective.loss(*params())
         loss.backward()
         opt.step()
         sched.step()
