@@ -35,6 +35,14 @@ V2 = SynthConfig(n=3, seed=7, difficulty="medium", min_frames=40, max_frames=60,
 # GLB bytes), and of the video bytes. Bitwise results need the same libraries (and CPU family).
 V1_REFERENCE = "2c765cd5d4c7ca7c5733194527e5ecc60cc4abf5ccb7da5f10aaafc46f6aaa22"
 V1_VIDEO = "ef3c224fb4fc0a4e2e9c9457660690970eb36be3131f69c1737844e832be79e0"
+# The same generator code and pinned libraries give other bytes on another CPU (float kernels
+# differ, e.g. AVX-512 against AVX2): each recorded platform's (tree, video) digests, all of them
+# the v1 generator of commit bdcd350. A code change that alters v1 matches none of them.
+V1_PLATFORMS = {
+    "2026-12-15 machine (CPU model not recorded)": (V1_REFERENCE, V1_VIDEO),
+    "AMD EPYC (2026-12-17)": ("34959ab823e6dee4e17b2d0094129b9714b66e82ac4847c081ca25eaf334c73b",
+                              "e08698ea48079dd6bd6cb903faa0249456bc1d5711c6b510af16d851d76cc2c5"),
+}
 V1_LIBRARIES = {"numpy": "2.4.6", "torch": "2.13.0+cpu", "cv2": "5.1.0", "trimesh": "5.2.4",
                 "scipy": "1.17.1"}
 
@@ -98,7 +106,8 @@ def test_v1_reproduces_the_first_benchmark(tmp_path, hand):
     meta = json.loads((folder / "gt/meta.json").read_text())
     assert meta["generator"] == "synthhoi-v1" and list(meta)[-1] == "generator"  # the one added key
     assert "no_contact" not in meta and "hold" not in meta
-    assert _content_digest(folder) == (V1_REFERENCE, V1_VIDEO)
+    digest = _content_digest(folder)
+    assert digest in V1_PLATFORMS.values(), f"v1 bytes {digest} match no recorded platform"
 
 
 def test_generator_is_validated():
