@@ -34,6 +34,9 @@ lint: setup
 QUICK := --set tables.profile=quick --set hoi.iterations=300 --set retarget.solve.iterations=600 \
 	--set sim.ppo.iterations=8 --set sim.env.num_envs=8 --set retarget.geort.fk_steps=400 \
 	--set retarget.geort.ik_steps=300 --set retarget.geort.human_samples=5000 --set 'retarget.geort.sides=[right]'
+# PROFILE=quick: the demo's budgets for `make tables|report|export` on what `make demo` computed
+PROFILE ?= full
+PROFILE_SETS = $(if $(filter quick,$(PROFILE)),$(QUICK),)
 demo: setup
 	$(C2DEX) synth --out data/synth --n 4 --seed 0 --difficulty medium
 	MUJOCO_GL=egl $(C2DEX) run tables --dataset synth -j 2 $(QUICK)
@@ -97,14 +100,14 @@ table-retarget: setup
 # the paper's Tables I (end to end), II (HOI), IV (ablations), and all four (full profile; each table
 # task spans its own variants: docs/metrics.md "Tables")
 table-e2e table-hoi table-ablation tables: setup
-	MUJOCO_GL=egl $(C2DEX) run $@ --dataset $(DATASET) -j 2
+	MUJOCO_GL=egl $(C2DEX) run $@ --dataset $(DATASET) -j 2 $(PROFILE_SETS)
 	@ls results/$(DATASET)/table_*.md
 # sequence reports (issue 11): per sequence an overlay video, contact heat map, error curves and a
 # rerun recording under results/$(DATASET)/report/, then results/$(DATASET)/index.html embedding the
 # tables found there (docs/report.md); `c2dex report --seq S` makes one sequence's
 .PHONY: report
 report: setup
-	MUJOCO_GL=egl $(C2DEX) report --dataset $(DATASET) -j 2
+	MUJOCO_GL=egl $(C2DEX) report --dataset $(DATASET) -j 2 $(PROFILE_SETS)
 
 # a trajectory for the robot stack (issue 13, docs/export.md): one sequence's executed (residual-RL)
 # result as a ROS 2 bag folder by default; STAGE=retargeted, FORMAT=csv|npz, STORAGE=mcap,
@@ -118,7 +121,7 @@ EXT_csv     := .csv
 EXT_npz     := .npz
 OUT ?= results/$(DATASET)/export/$(SEQ)_$(VARIANT)_$(STAGE)$(EXT_$(FORMAT))
 export: setup
-	@test -n "$(SEQ)" || { echo "usage: make export SEQ=<sequence> [DATASET=synth] [VARIANT=full] [STAGE=executed] [FORMAT=rosbag2] [OUT=...]"; exit 2; }
+	@test -n "$(SEQ)" || { echo "usage: make export SEQ=<sequence> [DATASET=synth] [VARIANT=full] [STAGE=executed] [FORMAT=rosbag2] [OUT=...] [PROFILE=quick after make demo]"; exit 2; }
 	@mkdir -p $(dir $(OUT))
 	$(C2DEX) export --seq $(SEQ) --dataset $(DATASET) --variant $(VARIANT) --stage $(STAGE) \
-	  --format $(FORMAT) --storage $(STORAGE) --out $(OUT) $(EXPORT_ARGS)
+	  --format $(FORMAT) --storage $(STORAGE) --out $(OUT) $(PROFILE_SETS) $(EXPORT_ARGS)
