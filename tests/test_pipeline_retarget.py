@@ -86,7 +86,8 @@ def test_table_iii_from_the_ground_truth(project):
     assert list(rows[0]) == ["method", "n_seq", "e_prec_mm", "e_align_deg", "d_pen_max_mm"]
     assert [r["method"] for r in rows] == ["c2dex", "dexpilot", "anyteleop", "geort"]
     assert all(r["n_seq"] == "1" and float(r["d_pen_max_mm"]) >= 0 for r in rows)
-    assert "(1 sequences, generator synthhoi-v2)" in (out / "table_retarget.md").read_text()
+    caption = "(1 sequences, generator synthhoi-v2; full profile: retargeting "
+    assert caption in (out / "table_retarget.md").read_text()
     assert (out / "table_retarget.tex").read_text().rstrip().endswith(r"\end{tabular}")
     keys: dict[str, set] = {}
     for s in project.status("table-retarget", *SHORT):
