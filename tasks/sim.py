@@ -47,16 +47,16 @@ def _setup(ctx):
     if ctx.params["sim.register"]:
         reg = initial_registration(hoi.object.poses[0], gt.object.poses[0])
         traj.wrist_rot, traj.wrist_transl = register_poses(reg, traj.wrist_rot, traj.wrist_transl)
-        follow[:, :3, :3], follow[:, :3, 3] = register_poses(reg, follow[:, :3, :3], follow[:, :3, 3])
-        ctx.out.info["registration_mm"] = round(float(1000 * np.linalg.norm(reg[:3, 3])), 2)
+        follow = reg @ follow
+        offset = np.linalg.norm(hoi.object.poses[0, :3, 3] - gt.object.poses[0, :3, 3])
+        ctx.out.info["registration_mm"] = round(float(1000 * offset), 2)  # the initial object offset
     grip = GripConfig(**ctx.params["sim.grip"])
     ctrl = None
     if grip.enabled:
         with torch_threads(1):
-            ctrl = grip_targets(hand, traj, index.ctrl_joints, ObjectModel.from_trimesh(hoi.object.mesh),
-                                follow, grip)
-        ctx.out.info["grip_frames"] = int(ctrl[1].sum())
-        ctrl = ctrl[0]
+            ctrl, gripping = grip_targets(hand, traj, index.ctrl_joints,
+                                          ObjectModel.from_trimesh(hoi.object.mesh), follow, grip)
+        ctx.out.info["grip_frames"] = int(gripping.sum())
     return traj, gt, model, index, follow, ctrl
 
 

@@ -73,6 +73,25 @@ def toy(tmp_path: Path) -> ToyProject:
     return ToyProject(root)
 
 
+def fixture_project(root: Path, real_tasks: list[str], known: str, pipeline: dict,
+                    n_seq: int = 3) -> ToyProject:
+    """A project in `root` running the real task files `real_tasks` (names in tasks/) next to a
+    `known.py` of fixture tasks (source `known`), read by the toy adapter from `n_seq` one-number
+    sequences, with `pipeline` as its pipeline.yaml."""
+    import yaml
+
+    (root / "tasks").mkdir()
+    for name in real_tasks:
+        shutil.copy(ROOT / "tasks" / name, root / "tasks" / name)
+    (root / "tasks" / "known.py").write_text(known)
+    shutil.copytree(TOY / "datasets", root / "datasets")
+    (root / "data").mkdir()
+    for i in range(n_seq):
+        (root / "data" / f"s{i:02d}.txt").write_text(f"{i}\n")
+    (root / "pipeline.yaml").write_text(yaml.safe_dump(pipeline, sort_keys=False))
+    return ToyProject(root)
+
+
 def c2dex_project(root: Path, data_root: Path, dataset: str = "synth",
                   adapter: str = "synthetic") -> ToyProject:
     """A project in `root` running the real pipeline.yaml (tasks and adapters of this checkout)

@@ -6,12 +6,11 @@ from __future__ import annotations
 
 import csv
 import math
-import shutil
 from pathlib import Path
 
 import pytest
 import yaml
-from conftest import ToyProject
+from conftest import ToyProject, fixture_project
 
 from c2dex_flow.flow.config import load_pipeline
 from c2dex_flow.flow.errors import PipelineError
@@ -77,15 +76,7 @@ def _pipeline(root: Path) -> dict:
 @pytest.fixture(scope="module")
 def project(tmp_path_factory) -> ToyProject:
     root = tmp_path_factory.mktemp("table3")
-    (root / "tasks").mkdir()
-    for name in ("retarget.py", "provenance.py"):  # the real tasks
-        shutil.copy(ROOT / "tasks" / name, root / "tasks" / name)
-    (root / "tasks" / "known.py").write_text(KNOWN)
-    shutil.copytree(ROOT / "examples" / "toy" / "datasets", root / "datasets")
-    (root / "data").mkdir()
-    for i in range(3):
-        (root / "data" / f"s{i:02d}.txt").write_text(f"{i}\n")
-    (root / "pipeline.yaml").write_text(yaml.safe_dump(_pipeline(root), sort_keys=False))
+    return fixture_project(root, ["retarget.py", "provenance.py"], KNOWN, _pipeline(root))
     return ToyProject(root)
 
 

@@ -6,12 +6,10 @@ from __future__ import annotations
 
 import csv
 import re
-import shutil
 from pathlib import Path
 
 import pytest
-import yaml
-from conftest import ToyProject
+from conftest import ToyProject, fixture_project
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -93,17 +91,8 @@ def _pipeline() -> dict:
 
 @pytest.fixture(scope="module")
 def project(tmp_path_factory) -> ToyProject:
-    root = tmp_path_factory.mktemp("tables")
-    (root / "tasks").mkdir()
-    for name in ("tables.py", "provenance.py"):  # the real tasks
-        shutil.copy(ROOT / "tasks" / name, root / "tasks" / name)
-    (root / "tasks" / "known.py").write_text(KNOWN)
-    shutil.copytree(ROOT / "examples" / "toy" / "datasets", root / "datasets")
-    (root / "data").mkdir()
-    for i in range(3):
-        (root / "data" / f"s{i:02d}.txt").write_text(f"{i}\n")
-    (root / "pipeline.yaml").write_text(yaml.safe_dump(_pipeline(), sort_keys=False))
-    run = ToyProject(root)
+    run = fixture_project(tmp_path_factory.mktemp("tables"), ["tables.py", "provenance.py"], KNOWN,
+                          _pipeline())
     out = run.c2dex("run", "tables", "-j", "1")
     assert " 0 failed" in out.stdout
     return run

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from c2dex_flow.io.poses import invert_pose
+
 
 def initial_registration(estimated0: np.ndarray, true0: np.ndarray) -> np.ndarray:
     """(4, 4) rigid map taking the estimated object pose of frame 0 onto the true one."""
@@ -23,10 +25,7 @@ def initial_registration(estimated0: np.ndarray, true0: np.ndarray) -> np.ndarra
         raise ValueError(f"registration: poses must be (4, 4), got {est.shape} and {true.shape}")
     if not (np.isfinite(est).all() and np.isfinite(true).all()):
         raise ValueError("registration: an initial object pose contains NaN or inf")
-    inv = np.eye(4)
-    inv[:3, :3] = est[:3, :3].T
-    inv[:3, 3] = -est[:3, :3].T @ est[:3, 3]
-    return true @ inv
+    return true @ invert_pose(est)
 
 
 def register_poses(T: np.ndarray, rot: np.ndarray, transl: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

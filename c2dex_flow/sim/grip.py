@@ -33,7 +33,7 @@ import torch
 class GripConfig:
     """How the servo targets squeeze (module docstring)."""
 
-    depth: float = 0.02      # m: pad target past the surface, along the pad's outward normal
+    depth: float = 0.02      # m: pad target past the surface, into the object (−∇φ)
     gate: float = 0.02       # m: a pad within this distance of the object surface grips
     damping: float = 1e-4    # m²: Levenberg damping of the per-frame least squares
     enabled: bool = False    # off by default: it did not help on the dev set (docs/sim.md)
