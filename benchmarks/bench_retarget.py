@@ -55,23 +55,24 @@ def bare_fk_ms(hand, frames: int, repeats: int) -> tuple[float, float]:
 
 
 def interleaved_ms(hand, init, inputs, rounds: int) -> tuple[float, float]:
-    """Median thread-CPU ms of one solve iteration (as in `retarget_solve`: near-set refresh
-    every 10, the fused loss, backward, Adam) and of one bare FK forward+backward, the two
+    """Median thread-CPU ms of one solve iteration (as in `retarget_solve`: the fused loss with
+    its near-set refresh every 10, backward, Adam) and of one bare FK forward+backward, the two
     alternating round by round, so a shared machine's load shifts both alike."""
+    from c2dex_flow.retarget.adam import FlatAdam
+    from c2dex_flow.retarget.motion import ObjectFrameMotion
     from c2dex_flow.retarget.solve import RetargetObjective, params_from
 
     cfg = SolveConfig()
     objective = RetargetObjective(hand, inputs, cfg)
     params = params_from(hand, init, cfg.transl_scale)
-    opt = torch.optim.Adam(params.parameters(), lr=cfg.lr, fused=True)
+    motion = ObjectFrameMotion(params, objective.obj_rot, objective.obj_transl)
+    opt = FlatAdam(params.x, cfg.lr)
     q = hand.rest_pose().expand(len(init.q), -1).clone().requires_grad_(True)
     solve, bare = [], []
     for i in range(rounds + 10):
         start = time.thread_time()
-        if i % cfg.refresh_every == 0:
-            objective.select_near(*params())
-        opt.zero_grad(set_to_none=True)
-        objective.loss(*params()).backward()
+        opt.zero_grad()
+        objective.loss(motion, refresh=i % cfg.refresh_every == 0).backward()
         opt.step()
         mid = time.thread_time()
         hand.keypoints(q).positions.sum().backward()
@@ -103,7 +104,8 @@ def main() -> None:
     parser.add_argument("--hand", default="inspire")
     parser.add_argument("--iterations", type=int, default=3000)
     parser.add_argument("--repeats", type=int, default=3)
-    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--seed", type=int, default=2,
+                        help="SynthHOI seed of the sequence (2: a grasp with stable contacts)")
     parser.add_argument("--rounds", type=int, default=1000, help="interleaved iteration/FK rounds")
     parser.add_argument("--out", default="results/bench/retarget.json")
     args = parser.parse_args()
@@ -111,6 +113,9 @@ def main() -> None:
         human, track, targets = sequence(args.seed)
         hand = load_robot_hand(args.hand)
         inputs = hoi_inputs(human, track, targets)
+        if not inputs.contact_active.any():  # the contact term must act in what is timed
+            raise SystemExit(f"bench_retarget: seed {args.seed} gives no active contact finger; "
+                             "pick a seed whose sequence has stable contacts")
         inputs.object_model.sdf(torch.zeros(1, 3))  # build the grid outside the timing
         T = track.n_frames
         init_s = []

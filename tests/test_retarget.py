@@ -306,6 +306,124 @@ def test_fused_nodes_match_autograd():
     assert torch.autograd.gradcheck(lambda c: sphere_overlap(c, ij, reach), (centres,))
     q, r, t = (torch.randn(5, *s, generator=g, dtype=f64, requires_grad=True) for s in ((4,), (3, 3), (3,)))
     assert torch.autograd.gradcheck(lambda *x: temporal_smoothness(*x, 0.05), (q, r, t))
+    ref_e = torch.randn(3, 4, 3, generator=g, dtype=f64)
+    shifted = quadratic_form(e, h, ref_e)
+    assert float(shifted) == pytest.approx(float(quadratic_form(e - ref_e, h)), rel=1e-12)
+    assert torch.autograd.gradcheck(lambda x: quadratic_form(x, h, ref_e), (e,))
+
+
+def test_object_frame_motion_matches_the_plain_path():
+    """`ObjectFrameMotion` (numpy, one node) against MotionParams + the object-frame products +
+    `smoothness` in torch autograd: values and gradients, and a numerical gradient check."""
+    from c2dex_flow.hand.rotation import axis_angle_to_matrix
+    from c2dex_flow.retarget.init import smoothness
+    from c2dex_flow.retarget.motion import ObjectFrameMotion
+
+    g = torch.Generator().manual_seed(1)
+    f64, T = torch.float64, 7
+    limits = torch.tensor([[-1.0, 1.0], [0.0, 2.0], [-np.inf, np.inf]], dtype=f64)
+    q0 = torch.randn(T, 3, generator=g, dtype=f64).clamp(-0.9, 0.9) + torch.tensor([0.0, 1.0, 0.0], dtype=f64)
+    rot_ref = axis_angle_to_matrix(torch.randn(T, 3, generator=g, dtype=f64))
+    params = MotionParams(limits, q0, rot_ref, torch.randn(T, 3, generator=g, dtype=f64))
+    with torch.no_grad():
+        params.x[:, 3:] = 0.3 * torch.randn(T, 6, generator=g, dtype=f64)
+        params.x[0, 3:6] = 1e-5  # the exp map's series branch too
+    obj_rot = axis_angle_to_matrix(torch.randn(T, 3, generator=g, dtype=f64))
+    obj_transl = torch.randn(T, 3, generator=g, dtype=f64)
+    motion = ObjectFrameMotion(params, obj_rot, obj_transl)
+    weights = [torch.randn(T, 3, generator=g, dtype=f64), torch.randn(T, 3, 3, generator=g, dtype=f64),
+               torch.randn(T, 3, generator=g, dtype=f64)]
+
+    def fused():
+        q, rot_o, transl_o, smooth = motion()
+        return (q, rot_o, transl_o), smooth
+
+    def plain():
+        q, rot, transl = params()
+        rot_o = obj_rot.transpose(1, 2) @ rot
+        transl_o = (obj_rot.transpose(1, 2) @ (transl - obj_transl)[..., None])[..., 0]
+        return (q, rot_o, transl_o), smooth_fn(q, rot, transl)
+
+    smooth_fn = lambda q, r, t: smoothness(q, r, t, params.transl_scale)  # noqa: E731
+    grads = []
+    for fn in (fused, plain):
+        params.x.grad = None
+        outs, smooth = fn()
+        total = sum((o * w).sum() for o, w in zip(outs, weights, strict=True)) + 0.7 * smooth
+        total.backward()
+        grads.append(params.x.grad.clone())
+        if fn is fused:
+            values = [o.detach() for o in outs] + [smooth.detach()]
+        else:
+            for a, b in zip(values, [o.detach() for o in outs] + [smooth.detach()], strict=True):
+                assert torch.allclose(a, b, atol=1e-12)
+    assert float(values[3]) > 0
+    assert torch.allclose(grads[0], grads[1], atol=1e-10)
+
+    def as_function(x):
+        with torch.no_grad():
+            params.x.copy_(x.detach())
+        return _Probe.apply(x, motion)
+
+    class _Probe(torch.autograd.Function):  # routes a gradcheck input through params.x
+        @staticmethod
+        def forward(ctx, x, m):
+            with torch.enable_grad():
+                outs = m()
+            ctx.outs = outs
+            return torch.cat([o.reshape(-1) for o in outs])
+
+        @staticmethod
+        def backward(ctx, grad):
+            sizes = [o.numel() for o in ctx.outs]
+            parts = [gp.reshape(o.shape) for gp, o in zip(grad.split(sizes), ctx.outs, strict=True)]
+            params.x.grad = None
+            torch.autograd.backward(ctx.outs, parts)
+            return params.x.grad.clone(), None
+
+    x = params.x.detach().clone().requires_grad_(True)
+    assert torch.autograd.gradcheck(as_function, (x,))
+
+
+def test_link_points_match_the_per_point_formula():
+    from c2dex_flow.hand.rotation import axis_angle_to_matrix
+    from c2dex_flow.retarget.fused import link_points
+
+    g = torch.Generator().manual_seed(2)
+    f64, T, L, P = torch.float64, 4, 3, 7
+    link = torch.tensor([0, 2, 1, 1, 0, 2, 2])
+    offset = torch.randn(P, 3, generator=g, dtype=f64)
+    point_map = torch.zeros(L, 4, P, dtype=f64)
+    point_map[link, :3, torch.arange(P)] = offset
+    point_map[link, 3, torch.arange(P)] = 1.0
+    point_map = point_map.reshape(4 * L, P)
+    rot = axis_angle_to_matrix(torch.randn(T, L, 3, generator=g, dtype=f64)).requires_grad_(True)
+    transl = torch.randn(T, L, 3, generator=g, dtype=f64, requires_grad=True)
+    first, rest = link_points(rot, transl, point_map, 3)
+    plain = (rot[:, link] @ offset[None, :, :, None])[..., 0] + transl[:, link]
+    assert torch.allclose(torch.cat([first, rest], 1), plain, atol=1e-12)
+    assert first.is_contiguous() and rest.is_contiguous()
+    assert torch.autograd.gradcheck(lambda r, t: link_points(r, t, point_map, 3), (rot, transl))
+
+
+def test_flat_adam_takes_torch_adams_steps():
+    from c2dex_flow.retarget.adam import FlatAdam
+
+    g = torch.Generator().manual_seed(4)
+    target = torch.randn(5, 4, generator=g, dtype=torch.float64)
+    a = torch.zeros(5, 4, dtype=torch.float64, requires_grad=True)
+    b = torch.zeros(5, 4, dtype=torch.float64, requires_grad=True)
+    ours = FlatAdam(a, lr=0.05, gamma=0.97)
+    theirs = torch.optim.Adam([b], lr=0.05)
+    sched = torch.optim.lr_scheduler.ExponentialLR(theirs, 0.97)
+    for _ in range(25):
+        for x, opt in ((a, ours), (b, theirs)):
+            opt.zero_grad()
+            ((x - target) ** 4).sum().backward()
+            opt.step()
+        sched.step()
+    assert float((a - b).abs().max()) < 1e-12
+    assert float((a - target).abs().mean()) < float(target.abs().mean())
 
 
 def test_fused_loss_equals_the_weighted_terms(box):
@@ -318,15 +436,29 @@ def test_fused_loss_equals_the_weighted_terms(box):
     active[:, 1] = True
     inputs = RetargetInputs(kp, box, poses, active, kp[:, [4, 8, 12, 16, 20]] + 0.003)
     objective = RetargetObjective(hand, inputs, SolveConfig())
+    from c2dex_flow.hand.rotation import axis_angle_to_matrix
+    from c2dex_flow.retarget.motion import ObjectFrameMotion
+
     rng = np.random.default_rng(0)
-    rot = torch.as_tensor(np.tile(np.eye(3), (T, 1, 1)) + 0.01 * rng.normal(size=(T, 3, 3)))
-    args = (torch.as_tensor(q), rot, torch.as_tensor(0.002 * rng.normal(size=(T, 3))))
+    rot = axis_angle_to_matrix(torch.as_tensor(0.05 * rng.normal(size=(T, 3))))
+    transl = torch.as_tensor(0.002 * rng.normal(size=(T, 3)))
+    params = MotionParams(hand.limits, torch.as_tensor(q), rot, transl)
+    motion = ObjectFrameMotion(params, objective.obj_rot, objective.obj_transl)
     for near in (False, True):
-        if near:
-            objective.select_near(*args)
-        total, terms = objective(*args)
+        if near:  # select here, then move: the prefilters act on the moved state
+            objective.select_near(*[a.detach() for a in params()])
+            with torch.no_grad():
+                params.x.add_(torch.as_tensor(0.02 * rng.normal(size=params.x.shape)))
+        params.x.grad = None
+        total, terms = objective(*params())
         assert all(float(terms[k]) > 0 for k in ("contact", "lap", "pene", "smooth"))
-        assert float(objective.loss(*args)) == pytest.approx(float(total), rel=1e-10)
+        total.backward()
+        plain = params.x.grad.clone()
+        params.x.grad = None
+        fused = objective.loss(motion)
+        fused.backward()
+        assert float(fused) == pytest.approx(float(total), rel=1e-10)
+        assert torch.allclose(params.x.grad, plain, rtol=1e-8, atol=1e-10)
 
 
 def test_self_collision_prefilter_is_exact(box):
@@ -349,8 +481,38 @@ def test_self_collision_prefilter_is_exact(box):
     objective.select_near(qa, rot, transl)
     centres = objective.points_in_object(qb, rot, transl)[2].reshape(-1, 3).detach().requires_grad_(True)
     fast = objective._self_term(centres, hand.sphere_radii)
-    full = sphere_overlap(centres, *objective.self_cache)
+    ref = objective.self_ref
+    pairs = torch.as_tensor(np.concatenate([ref.i, ref.j]))
+    full = sphere_overlap(centres, pairs, torch.as_tensor(ref.reach))
     assert float(full.detach()) > 0
     assert float(fast.detach()) == pytest.approx(float(full.detach()), rel=1e-12)
     (g_fast,), (g_full,) = torch.autograd.grad(fast, centres), torch.autograd.grad(full, centres)
     assert torch.allclose(g_fast, g_full)
+
+
+def test_penetration_prefilter_is_exact(box):
+    """Between refreshes the penetration term queries only near spheres that moved farther
+    than their clearance: the same value and gradient as querying every near sphere."""
+    hand = load_robot_hand("inspire", dtype=torch.float64)
+    q, kp = _motion(hand, T=5)
+    T = len(q)
+    poses = np.tile(np.eye(4), (T, 1, 1))
+    poses[:, :3, 3] = kp[:, 8] + np.array([0.0, 0.0, -0.012])  # fingers at and in the box
+    inputs = RetargetInputs(kp, box, poses, np.zeros((T, 5), bool), np.zeros((T, 5, 3)))
+    objective = RetargetObjective(hand, inputs, SolveConfig())
+    rot, transl = torch.eye(3, dtype=torch.float64).expand(T, 3, 3), torch.zeros(T, 3, dtype=torch.float64)
+    qa = torch.as_tensor(q)
+    objective.select_near(qa, rot, transl)
+    moved = (qa + 0.05 * torch.randn(qa.shape, generator=torch.Generator().manual_seed(5),
+                                     dtype=torch.float64)).clamp(hand.limits[:, 0], hand.limits[:, 1])
+    centres = objective.points_in_object(moved, rot, transl)[2].reshape(-1, 3).detach().requires_grad_(True)
+    fast = objective._pene(centres, prefilter=True)
+    full = objective._pene(centres)
+    assert float(full.detach()) > 0
+    assert float(fast.detach()) == pytest.approx(float(full.detach()), rel=1e-9)
+    (g_fast,), (g_full,) = torch.autograd.grad(fast, centres), torch.autograd.grad(full, centres)
+    assert torch.allclose(g_fast, g_full, atol=1e-12)
+    ref = objective.pene_ref
+    step = centres.detach().numpy()[ref.near] - ref.centres
+    queried = int((ref.clearance < np.sqrt((step * step).sum(1))).sum())
+    assert 0 < queried < len(ref.near)  # the prefilter skipped some and queried some

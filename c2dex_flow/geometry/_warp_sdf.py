@@ -7,6 +7,7 @@ outside the grid box with the distance to it. One thread of C++ per call, float3
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 import warp as wp
 
@@ -110,3 +111,46 @@ def evaluate(
             device="cpu",
         )
     return value, (grad if need_grad else None)
+
+
+class RecordedQuery:
+    """The kernel launch recorded once over fixed buffers, for a grid queried many times (the
+    retargeting solve, every iteration): a call copies the points in, sets the launch size
+    and runs it, skipping the per-launch argument packing (about 0.2 ms of a 0.3 ms query of
+    ~2,000 points). Values and gradients are returned as new arrays."""
+
+    def __init__(self, table: torch.Tensor, origin, bounds, spacing: float, shape, capacity: int) -> None:
+        self.capacity = capacity
+        self.points = torch.zeros(capacity, 3, dtype=torch.float32)
+        self.value = torch.zeros(capacity, dtype=torch.float32)
+        self.grad = torch.zeros(capacity, 3, dtype=torch.float32)
+        self._table = table  # the launch reads it: keep it alive
+        with quiet_warp():
+            self.launch = wp.launch(
+                _grid_sdf,
+                dim=capacity,
+                inputs=[
+                    wp.from_torch(self.points, dtype=wp.vec3),
+                    wp.from_torch(table),
+                    wp.vec3(*origin),
+                    wp.vec3(*bounds),
+                    float(spacing),
+                    int(shape[1]),
+                    int(shape[2]),
+                    wp.vec3i(shape[0] - 2, shape[1] - 2, shape[2] - 2),
+                    1,
+                ],
+                outputs=[wp.from_torch(self.value), wp.from_torch(self.grad, dtype=wp.vec3)],
+                device="cpu",
+                record_cmd=True,
+            )
+        self._np = (self.points.numpy(), self.value.numpy(), self.grad.numpy())
+
+    def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values (P,) and gradients (P, 3) at (P, 3) float32 points, P ≤ capacity."""
+        count = len(points)
+        pts, value, grad = self._np
+        pts[:count] = points
+        self.launch.set_dim(count)
+        self.launch.launch()
+        return value[:count].copy(), grad[:count].copy()

@@ -86,6 +86,11 @@ class SDFGrid:
         if self.gradients.shape != (*self.values.shape, 3):
             raise ValueError("SDF grid gradients must have shape values.shape + (3,)")
 
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_tables"] = {}  # caches (and a recorded Warp launch) are rebuilt on use
+        return state
+
     @property
     def shape(self) -> tuple[int, int, int]:
         """Number of nodes along x, y, z."""
@@ -143,6 +148,27 @@ class SDFGrid:
         if not points.is_floating_point():
             points = points.to(torch.float32)
         return _GridSDF.apply(points, self, _query_backend(backend, points))
+
+    def evaluate(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Signed distances (P,) and their gradients (P, 3) at (P, 3) points, outside autograd,
+        for hand-written backwards that query the same grid many times (float32 points take
+        Warp's kernel through a launch recorded once, when Warp is installed)."""
+        points = np.asarray(points)
+        if points.ndim != 2 or points.shape[-1] != 3:
+            raise ValueError(f"points must have shape (P, 3), got {tuple(points.shape)}")
+        if points.dtype == np.float32 and warp_available():
+            recorded = self._tables.get("recorded")
+            if recorded is None or recorded.capacity < len(points):
+                from c2dex_flow.geometry._warp_sdf import RecordedQuery
+
+                bounds = (np.asarray(self.shape) - 1) * self.spacing
+                recorded = RecordedQuery(self._table(torch.device("cpu"), torch.float32),
+                                         tuple(self.origin.tolist()), tuple(bounds.tolist()),
+                                         self.spacing, self.shape, max(4096, 2 * len(points)))
+                self._tables["recorded"] = recorded
+            return recorded(points)
+        value, grad = self._evaluate(torch.from_numpy(np.ascontiguousarray(points)), "torch", True)
+        return value.numpy(), grad.numpy()
 
     def save(self, path: str | Path) -> None:
         """Write the grid to an ``.npz`` file."""

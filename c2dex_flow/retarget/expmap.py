@@ -49,9 +49,9 @@ def _skew(v: torch.Tensor) -> torch.Tensor:
     return torch.stack((zero, -z, y, z, zero, -x, -y, x, zero), dim=-1).reshape(*v.shape[:-1], 3, 3)
 
 
-def _forward_np(ref: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
-    """R_ref · exp(ω) and what the backward needs, in numpy (a few dozen tiny operations:
-    numpy's per-call cost is a fraction of torch's dispatch)."""
+def exp_np(w: np.ndarray) -> tuple[np.ndarray, ...]:
+    """exp([ω]×) (T, 3, 3) of ω (T, 3) and what its backward (`omega_grad_np`) needs, in
+    numpy (a few dozen tiny operations: numpy's per-call cost is a fraction of torch's)."""
     theta2 = np.einsum("ti,ti->t", w, w)
     small = theta2 < SMALL
     s = np.where(small, 1.0, theta2).astype(w.dtype)
@@ -69,11 +69,11 @@ def _forward_np(ref: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, ...]:
     k2[:, [0, 1, 2], [0, 1, 2]] -= theta2[:, None]
     exp = a[:, None, None] * k + b[:, None, None] * k2
     exp[:, [0, 1, 2], [0, 1, 2]] += 1.0
-    return np.matmul(ref, exp).astype(w.dtype, copy=False), k, k2, a, b, da, db
+    return exp.astype(w.dtype, copy=False), k, k2, a, b, da, db
 
 
-def _backward_np(ref: np.ndarray, w: np.ndarray, grad: np.ndarray, k, k2, a, b, da, db) -> np.ndarray:
-    g = np.matmul(ref.transpose(0, 2, 1), grad)
+def omega_grad_np(w: np.ndarray, g: np.ndarray, k, k2, a, b, da, db) -> np.ndarray:
+    """∂L/∂ω (T, 3) from g = ∂L/∂exp([ω]×) (T, 3, 3) and `exp_np`'s saved values."""
     gk = np.einsum("tij,tij->t", g, k)
     gk2 = np.einsum("tij,tij->t", g, k2)
     vee = np.stack((g[:, 2, 1] - g[:, 1, 2], g[:, 0, 2] - g[:, 2, 0], g[:, 1, 0] - g[:, 0, 1]), -1)
@@ -89,9 +89,9 @@ class _RefExp(torch.autograd.Function):
     def forward(ctx, rot_ref, omega):  # type: ignore[override]
         if omega.device.type == "cpu" and omega.dim() == 2:
             ref, w = rot_ref.contiguous().numpy(), omega.detach().contiguous().numpy()
-            out, *saved = _forward_np(ref, w)
+            exp, *saved = exp_np(w)
             ctx.numpy = (ref, w, *saved)
-            return torch.from_numpy(out)
+            return torch.from_numpy(np.matmul(ref, exp))
         theta2 = (omega * omega).sum(-1)
         a, b, da, db = _coefficients(theta2)
         k = _skew(omega)
@@ -107,7 +107,8 @@ class _RefExp(torch.autograd.Function):
     def backward(ctx, grad):  # type: ignore[override]
         if ctx.numpy is not None:
             ref, w, *saved = ctx.numpy
-            return None, torch.from_numpy(_backward_np(ref, w, grad.contiguous().numpy(), *saved))
+            g = np.matmul(ref.transpose(0, 2, 1), grad.contiguous().numpy())
+            return None, torch.from_numpy(omega_grad_np(w, g, *saved))
         rot_ref, omega, k, k2, a, b, da, db = ctx.saved_tensors
         g = rot_ref.transpose(-1, -2) @ grad  # ∂L/∂exp
         gk = (g * k).sum((-1, -2))

@@ -28,10 +28,25 @@ class MotionParams(torch.nn.Module):
         self.register_buffer("rot_ref", rot_ref)
         self.register_buffer("transl_ref", transl_ref)
         self.transl_scale = transl_scale
-        self.u = torch.nn.Parameter(self.inverse(q0.to(dt)))
-        T = rot_ref.shape[0]
-        self.omega = torch.nn.Parameter(torch.zeros(T, 3, dtype=dt))
-        self.delta = torch.nn.Parameter(torch.zeros(T, 3, dtype=dt))
+        u = self.inverse(q0.to(dt)).expand(rot_ref.shape[0], -1)
+        self.n_joints = u.shape[1]
+        # one parameter (T, n + 6) = [u | ω | δ]: the optimiser steps one tensor, not three
+        self.x = torch.nn.Parameter(torch.cat([u, u.new_zeros(len(u), 6)], dim=1))
+
+    @property
+    def u(self) -> torch.Tensor:
+        """Joint parameters (T, n), a view of `x`."""
+        return self.x[:, :self.n_joints]
+
+    @property
+    def omega(self) -> torch.Tensor:
+        """Wrist rotation offsets ω (T, 3), a view of `x`."""
+        return self.x[:, self.n_joints:self.n_joints + 3]
+
+    @property
+    def delta(self) -> torch.Tensor:
+        """Wrist translation parameters δ (T, 3), a view of `x`."""
+        return self.x[:, self.n_joints + 3:]
 
     def inverse(self, q: torch.Tensor) -> torch.Tensor:
         """The parameter u of joint values q (clamped EPS inside the limits)."""

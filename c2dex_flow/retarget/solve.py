@@ -32,11 +32,22 @@ from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.io.robot_traj import RobotTrajectory
 from c2dex_flow.robot import RobotHand
 
+from .adam import FlatAdam
 from .config import SolveConfig
 from .contacts import robot_pads
-from .fused import quadratic_form, sphere_overlap
+from .fused import (
+    PENE_SAFETY,
+    PenetrationRef,
+    SelfPairsRef,
+    link_points,
+    penetration,
+    quadratic_form,
+    self_overlap,
+    sphere_overlap,
+)
 from .init import motion_trajectory, smoothness
 from .laplacian import InteractionMesh
+from .motion import ObjectFrameMotion
 from .params import MotionParams
 
 log = logging.getLogger(__name__)
@@ -116,9 +127,8 @@ class RetargetObjective(torch.nn.Module):
         self._fuse_quadratic(dt)
         self.near: torch.Tensor | None = None
         self.near_radii: torch.Tensor | None = None
-        self.near_self: torch.Tensor | None = None
-        self.self_cache: tuple[torch.Tensor, torch.Tensor] | None = None
-        self.self_ref: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+        self.self_ref: SelfPairsRef | None = None
+        self.pene_ref: PenetrationRef | None = None
 
     def _fuse_quadratic(self, dt: torch.dtype) -> None:
         """L_contact and L_Lap as one quadratic form per frame over e = (pads − targets,
@@ -143,26 +153,17 @@ class RetargetObjective(torch.nn.Module):
 
     def select_all(self) -> None:
         """Every sphere and self-collision pair again (e.g. for the final terms)."""
-        self.near = self.near_radii = self.near_self = self.self_cache = None
+        self.near = self.near_radii = self.pene_ref = self.self_ref = None
 
-    def _self_pairs(self, radii: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """Flat (frame · S + sphere) indices of the self-collision pairs checked, first spheres
-        then second spheres in one index (one gather), and their reach (sum of radii)."""
+    def _self_pairs(self, radii: torch.Tensor) -> tuple[tuple[torch.Tensor, torch.Tensor], torch.Tensor]:
+        """Flat (frame · S + sphere) indices (i, j) of every self-collision pair of every frame,
+        and their reach (sum of radii)."""
         S = len(radii)
         frames = torch.arange(self.T, device=radii.device)[:, None] * S
         i = (frames + self.pair_i).reshape(-1)
         j = (frames + self.pair_j).reshape(-1)
         reach = (radii.index_select(0, self.pair_i) + radii.index_select(0, self.pair_j)).repeat(self.T)
-        if self.near_self is not None:
-            k = self.near_self
-            i, j, reach = i.index_select(0, k), j.index_select(0, k), reach.index_select(0, k)
-        return torch.cat([i, j]), reach
-
-    @staticmethod
-    def _gaps(spheres: torch.Tensor, ij: torch.Tensor) -> torch.Tensor:
-        """Centre distances of the pairs `ij` (from `_self_pairs`) among flat spheres (N, 3)."""
-        a, b = spheres.index_select(0, ij).chunk(2)
-        return (a - b).square().sum(-1).clamp_min(1e-12).sqrt()
+        return (i, j), reach
 
     def points_in_object(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
                          ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -170,13 +171,18 @@ class RetargetObjective(torch.nn.Module):
         return self._points(q, rot, transl).split(self.split, dim=-2)
 
     def _points(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor) -> torch.Tensor:
-        """Pads, keypoints and sphere centres, in that order, (T, P, 3) in each frame's object frame, from one
-        FK: the wrist pose seen from the object, R_oᵀ R_w and R_oᵀ (t_w − t_o), poses the FK's root
-        link, then one matrix product of the (T, 3, 4L) link transforms with the constant
-        (4L, P) point map gives every point (instead of a 3×3 product per point)."""
+        """Pads, keypoints and sphere centres, in that order, (T, P, 3) in each frame's object
+        frame, from one FK: the wrist pose seen from the object, R_oᵀ R_w and R_oᵀ (t_w − t_o),
+        poses the FK's root link (`_points_local`)."""
         obj_rot_t = self.obj_rot.to(q.dtype).transpose(1, 2)
         rot_o = obj_rot_t @ rot
         transl_o = (obj_rot_t @ (transl - self.obj_transl.to(q.dtype))[..., None])[..., 0]
+        return self._points_local(q, rot_o, transl_o)
+
+    def _points_local(self, q: torch.Tensor, rot_o: torch.Tensor, transl_o: torch.Tensor) -> torch.Tensor:
+        """`_points` from the wrist pose in each frame's object frame: the FK posed at its root,
+        then one matrix product of the (T, 3, 4L) link transforms with the constant (4L, P)
+        point map gives every point (instead of a 3×3 product per point)."""
         rot_l, trans_l = self.hand.link_frames(q, (rot_o, transl_o))  # posed at the FK's root
         T, L = rot_l.shape[0], rot_l.shape[1]
         links = torch.cat([rot_l, trans_l[..., None]], dim=-1).transpose(1, 2).reshape(T * 3, 4 * L)
@@ -192,38 +198,45 @@ class RetargetObjective(torch.nn.Module):
     @torch.no_grad()
     def select_near(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor) -> int:
         """Keep the (frame, sphere) pairs whose sphere is within `near_band` of the object's
-        surface (+ its radius) for the penetration term; returns how many."""
-        local = self.points_in_object(q, rot, transl)[2].reshape(-1, 3)
-        radii = self.hand.sphere_radii.to(q.dtype).repeat(self.T)
-        near = self.model.sdf(local) < radii + self.cfg.pene_margin + self.cfg.near_band
-        self.near = torch.nonzero(near).flatten()
+        surface (+ its radius) for the penetration term, and the self-collision pairs within
+        `near_band` of touching, at joints q and wrist pose (rot, transl); returns how many
+        spheres are near."""
+        return self._refresh(self.points_in_object(q, rot, transl)[2].reshape(-1, 3))
+
+    @torch.no_grad()
+    def _refresh(self, local: torch.Tensor) -> int:
+        """`select_near` at flat sphere centres (N, 3) in the object frames. The references
+        the iterations' prefilters measure the spheres' motion from (`fused.PenetrationRef`,
+        `fused.SelfPairsRef`) are taken here."""
+        cfg, c = self.cfg, local.detach().numpy()
+        radii = self.hand.sphere_radii.to(local.dtype).repeat(self.T)
+        phi = self.model.sdf_grid.evaluate(c)[0]
+        near = np.flatnonzero(phi < radii.numpy() + cfg.pene_margin + cfg.near_band)
+        self.near = torch.as_tensor(near)
         self.near_radii = radii.index_select(0, self.near)
-        if self.has_self:  # distances: any frame serves
-            self.near_self = self.self_cache = None
-            ij, reach = self._self_pairs(self.hand.sphere_radii.to(q.dtype))
-            gaps = self._gaps(local, ij)
-            self.near_self = torch.nonzero(gaps < reach + self.cfg.near_band).flatten()
-            self.self_cache = self._self_pairs(self.hand.sphere_radii.to(q.dtype))
-            # for the per-iteration prefilter: centres now, each candidate's frame and slack
-            S = len(self.hand.sphere_radii)
-            first = self.self_cache[0][:len(self.near_self)]
-            self.self_ref = (local.clone(), torch.div(first, S, rounding_mode="floor"),
-                             0.5 * (gaps.index_select(0, self.near_self) - self.self_cache[1]))
-        return len(self.near)
+        reach = self.near_radii.numpy() + cfg.pene_margin
+        clearance = ((phi[near] - reach) / PENE_SAFETY).astype(c.dtype)
+        self.pene_ref = PenetrationRef(near, c[near], reach, clearance,
+                                       self.model.sdf_grid, len(c))
+        if self.has_self:  # every pair of every frame, then those within `near_band`
+            (i, j), pair_reach = self._self_pairs(self.hand.sphere_radii.to(local.dtype))
+            i, j, pair_reach = i.numpy(), j.numpy(), pair_reach.numpy()
+            d = c[i] - c[j]
+            gaps = np.sqrt(np.einsum("ki,ki->k", d, d))
+            k = np.flatnonzero(gaps < pair_reach + cfg.near_band)
+            self.self_ref = SelfPairsRef(i[k], j[k], pair_reach[k], i[k] // len(self.hand.sphere_radii),
+                                         (0.5 * (gaps[k] - pair_reach[k])).astype(c.dtype), c.copy(), self.T)
+        return len(near)
 
     def _self_term(self, centres: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
         """Σ squared overlap of the self-collision pairs (flat centres (N, 3)); pairs that do
-        not overlap add nothing and have no gradient (`fused.sphere_overlap`)."""
-        if self.self_cache is None:
-            return sphere_overlap(centres, *self._self_pairs(radii))
-        ij, reach = self.self_cache
-        ref, frame, slack = self.self_ref
-        with torch.no_grad():  # a pair can overlap only if its frame's spheres moved by more
-            moved = (centres.detach() - ref).square().sum(-1).reshape(self.T, -1).amax(1).sqrt()
-            keep = torch.nonzero(slack < moved.index_select(0, frame)).flatten()  # than its slack
-        n = len(reach)
-        ij = torch.cat([ij.index_select(0, keep), ij.index_select(0, keep + n)])
-        return sphere_overlap(centres, ij, reach.index_select(0, keep))
+        not overlap add nothing and have no gradient (`fused.sphere_overlap`). After
+        `select_near`, only the candidate pairs whose frame's spheres moved more than the
+        pair's slack are checked (`fused.self_overlap`, one node)."""
+        if self.self_ref is None:
+            (i, j), reach = self._self_pairs(radii)
+            return sphere_overlap(centres, torch.cat([i, j]), reach)
+        return self_overlap(centres, self.self_ref)
 
     def terms(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
               ) -> dict[str, torch.Tensor]:
@@ -243,27 +256,38 @@ class RetargetObjective(torch.nn.Module):
         out["smooth"] = smoothness(q, rot, transl, cfg.transl_scale) / T
         return out
 
-    def _pene(self, local: torch.Tensor) -> torch.Tensor:
-        """Σ relu(r + margin − φ)² over the (near) spheres, flat centres (N, 3) in the object frame."""
+    def _pene(self, local: torch.Tensor, prefilter: bool = False) -> torch.Tensor:
+        """Σ relu(r + margin − φ)² over the (near) spheres, flat centres (N, 3) in the object
+        frame; `prefilter`: only near spheres that moved far enough since `select_near` to
+        reach the surface are queried (`fused.penetration`, one node)."""
+        if prefilter and self.pene_ref is not None:
+            return penetration(local, self.pene_ref)
         if self.near is not None:  # only spheres near the object can penetrate it
             pts, r = local.index_select(0, self.near), self.near_radii.to(local.dtype)
         else:
             pts, r = local, self.hand.sphere_radii.to(local.dtype).repeat(self.T)
         if not len(pts):  # (the SDF query has a fixed cost: skip it when no sphere is near)
-            return local.sum() * 0.0
+            return local.new_zeros(())
         return torch.relu(r + self.cfg.pene_margin - self.model.sdf(pts)).square().sum()
 
-    def loss(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor) -> torch.Tensor:
-        """The weighted total of `forward` with fewer operations, for the iterations: contact
-        and Laplacian terms as one quadratic form (`_fuse_quadratic`), no per-term values."""
+    def loss(self, motion: ObjectFrameMotion, refresh: bool = False) -> torch.Tensor:
+        """The weighted total of `forward` with fewer operations, for the iterations: the
+        motion in the object frames with L_smooth as one node (`ObjectFrameMotion`), contact
+        and Laplacian terms as one quadratic form (`_fuse_quadratic`), penetration and
+        self-collision only where the spheres' motion since `select_near` allows any
+        (`refresh`: select again at this iteration's spheres first)."""
         cfg, T = self.cfg, self.T
-        pts = self._points(q, rot, transl)
-        total = smoothness(q, rot, transl, cfg.transl_scale) * cfg.lambda_smooth
+        q, rot_o, transl_o, smooth = motion()
+        rot_l, trans_l = self.hand.link_frames(q, (rot_o, transl_o))  # posed at the FK's root
+        first, spheres = link_points(rot_l, trans_l, self.point_map.to(q.dtype), self.n_quad)
+        total = smooth * cfg.lambda_smooth
         if self.quad is not None:
-            total = total + quadratic_form(pts[:, :self.n_quad] - self.quad_ref, self.quad)
-        local = pts[:, self.n_quad:].reshape(-1, 3)
+            total = total + quadratic_form(first, self.quad, self.quad_ref)
+        local = spheres.reshape(-1, 3)
+        if refresh:
+            self._refresh(local)
         if self.near is None or len(self.near):  # nothing near the object: no term at all
-            total = total + cfg.lambda_pene * self._pene(local)
+            total = total + cfg.lambda_pene * self._pene(local, prefilter=True)
         if self.has_self:
             total = total + cfg.lambda_self * self._self_term(local, self.hand.sphere_radii.to(q.dtype))
         return total / T
@@ -311,19 +335,16 @@ def retarget_solve(hand: RobotHand, init: RobotTrajectory, inputs: RetargetInput
         raise ValueError(f"init trajectory is for joints {init.actuated[:3]}…, not {hand.name}'s")
     objective = RetargetObjective(hand, inputs, cfg)
     params = params_from(hand, init, cfg.transl_scale)
-    opt = torch.optim.Adam(params.parameters(), lr=cfg.lr, fused=True)  # one kernel per step
+    motion = ObjectFrameMotion(params, objective.obj_rot, objective.obj_transl)
     gamma = (cfg.lr_final / cfg.lr) ** (1.0 / max(cfg.iterations, 1))
-    sched = torch.optim.lr_scheduler.ExponentialLR(opt, gamma)
+    opt = FlatAdam(params.x, cfg.lr, gamma)  # Adam, exponentially decaying learning rate
     curve: list[float] = []
     start, start_cpu = time.perf_counter(), time.thread_time()
     for it in range(cfg.iterations):
-        if cfg.refresh_every > 0 and it % cfg.refresh_every == 0:
-            objective.select_near(*params())
-        opt.zero_grad(set_to_none=True)
-        loss = objective.loss(*params())
+        opt.zero_grad()
+        loss = objective.loss(motion, refresh=cfg.refresh_every > 0 and it % cfg.refresh_every == 0)
         loss.backward()
         opt.step()
-        sched.step()
         if it % 100 == 0:
             curve.append(float(loss.detach()))
     elapsed, elapsed_cpu = time.perf_counter() - start, time.thread_time() - start_cpu
