@@ -277,11 +277,11 @@ def test_a_hand_without_pads_or_keypoints_still_solves(box, tmp_path):
 
 # ---------------------------------------------------------------- fused iteration path
 def test_fused_nodes_match_autograd():
-    """The hand-written backwards (exp map, quadratic form, sphere overlap, smoothness)
+    """The hand-written backwards (exp map, sphere overlap, smoothness)
     against torch's numerical gradients, and their values against the plain formulas."""
     from c2dex_flow.hand.rotation import axis_angle_to_matrix
     from c2dex_flow.retarget.expmap import ref_exp
-    from c2dex_flow.retarget.fused import quadratic_form, sphere_overlap, temporal_smoothness
+    from c2dex_flow.retarget.fused import sphere_overlap, temporal_smoothness
 
     g = torch.Generator().manual_seed(0)
     f64 = torch.float64
@@ -293,11 +293,7 @@ def test_fused_nodes_match_autograd():
     assert torch.autograd.gradcheck(lambda w: ref_exp(ref, w), (omega,))
     assert torch.autograd.gradcheck(lambda w: ref_exp(ref.float(), w.float()).double(), (omega,),
                                     eps=1e-3, atol=1e-3)  # the numpy float32 path
-    h = torch.randn(3, 4, 4, generator=g, dtype=f64)
-    h = h + h.transpose(1, 2)
-    e = torch.randn(3, 4, 3, generator=g, dtype=f64, requires_grad=True)
-    assert torch.autograd.gradcheck(lambda x: quadratic_form(x, h), (e,))
-    centres = (0.05 * torch.randn(10, 3, generator=g, dtype=f64)).requires_grad_(True)
+    centres = (0.03 * torch.randn(10, 3, generator=g, dtype=f64)).requires_grad_(True)
     ij, reach = torch.arange(10), torch.full((5,), 0.07, dtype=f64)
     plain = torch.relu(reach - (centres[:5] - centres[5:]).norm(dim=-1)).square().sum()
     value = float(sphere_overlap(centres, ij, reach).detach())
@@ -306,10 +302,6 @@ def test_fused_nodes_match_autograd():
     assert torch.autograd.gradcheck(lambda c: sphere_overlap(c, ij, reach), (centres,))
     q, r, t = (torch.randn(5, *s, generator=g, dtype=f64, requires_grad=True) for s in ((4,), (3, 3), (3,)))
     assert torch.autograd.gradcheck(lambda *x: temporal_smoothness(*x, 0.05), (q, r, t))
-    ref_e = torch.randn(3, 4, 3, generator=g, dtype=f64)
-    shifted = quadratic_form(e, h, ref_e)
-    assert float(shifted) == pytest.approx(float(quadratic_form(e - ref_e, h)), rel=1e-12)
-    assert torch.autograd.gradcheck(lambda x: quadratic_form(x, h, ref_e), (e,))
 
 
 def test_object_frame_motion_matches_the_plain_path():
@@ -383,27 +375,6 @@ def test_object_frame_motion_matches_the_plain_path():
 
     x = params.x.detach().clone().requires_grad_(True)
     assert torch.autograd.gradcheck(as_function, (x,))
-
-
-def test_link_points_match_the_per_point_formula():
-    from c2dex_flow.hand.rotation import axis_angle_to_matrix
-    from c2dex_flow.retarget.fused import link_points
-
-    g = torch.Generator().manual_seed(2)
-    f64, T, L, P = torch.float64, 4, 3, 7
-    link = torch.tensor([0, 2, 1, 1, 0, 2, 2])
-    offset = torch.randn(P, 3, generator=g, dtype=f64)
-    point_map = torch.zeros(L, 4, P, dtype=f64)
-    point_map[link, :3, torch.arange(P)] = offset
-    point_map[link, 3, torch.arange(P)] = 1.0
-    point_map = point_map.reshape(4 * L, P)
-    rot = axis_angle_to_matrix(torch.randn(T, L, 3, generator=g, dtype=f64)).requires_grad_(True)
-    transl = torch.randn(T, L, 3, generator=g, dtype=f64, requires_grad=True)
-    first, rest = link_points(rot, transl, point_map, 3)
-    plain = (rot[:, link] @ offset[None, :, :, None])[..., 0] + transl[:, link]
-    assert torch.allclose(torch.cat([first, rest], 1), plain, atol=1e-12)
-    assert first.is_contiguous() and rest.is_contiguous()
-    assert torch.autograd.gradcheck(lambda r, t: link_points(r, t, point_map, 3), (rot, transl))
 
 
 def test_flat_adam_takes_torch_adams_steps():

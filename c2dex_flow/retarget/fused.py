@@ -1,15 +1,12 @@
-"""Two loss terms of the solve as single autograd nodes with hand-written backwards (the
-solve's iteration is dominated by per-operation overhead, not arithmetic).
+"""Loss terms of the solve as single autograd nodes with hand-written backwards, or as numpy
+functions that return their gradients (the solve's iteration is dominated by per-operation
+overhead, not arithmetic).
 
-- `quadratic_form`: Σ_t e_tᵀ H_t e_t, e = x − ref, for symmetric H; the backward reuses H e
-  (2 H e · g).
 - `sphere_overlap`: Σ relu(r_ij − ‖c_i − c_j‖)² over sphere pairs; only overlapping pairs
   carry a gradient, −2 o (c_i − c_j)/‖c_i − c_j‖ to c_i and its negative to c_j.
 - `penetration`: Σ relu(r − φ(c))² over the spheres near an object, querying the SDF only
   for those that moved farther than their clearance since a reference (`PenetrationRef`);
   the gradient is −2 relu(r − φ) ∇φ. In numpy: a dozen array operations, one SDF query.
-- `link_points`: points rigidly attached to links, R_l o_p + t_l, as one dense product of the
-  (3T, 4L) link transforms with a constant (4L, P) map, returned as two contiguous blocks.
 - `self_overlap`: `sphere_overlap` over candidate pairs, checking only those whose frame's
   spheres moved more than the pair's slack since a reference (`SelfPairsRef`), in numpy.
 """
@@ -21,27 +18,6 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from torch.autograd.function import once_differentiable
-
-
-class _Quadratic(torch.autograd.Function):
-    @staticmethod
-    def forward(ctx, x, ref, h):  # type: ignore[override]
-        e = x.detach().numpy() - ref  # numpy: the few small operations cost less than torch's
-        he = np.matmul(h, e)
-        ctx.he = he
-        return torch.as_tensor(np.einsum("tmc,tmc->", e, he), dtype=x.dtype)
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, grad):  # type: ignore[override]
-        return torch.from_numpy(ctx.he * (2.0 * float(grad))), None, None
-
-
-def quadratic_form(x: torch.Tensor, h: torch.Tensor, ref: torch.Tensor | None = None) -> torch.Tensor:
-    """Σ_t e_tᵀ H_t e_t summed over the last axis too, e = x − ref: x (T, M, C) (CPU), ref
-    (T, M, C) or None (zero) and H (T, M, M) symmetric, both constant (no gradient to them)."""
-    r = np.zeros((), x.detach().numpy().dtype) if ref is None else ref.detach().numpy()
-    return _Quadratic.apply(x, r, h.detach().numpy())
 
 
 class _Overlap(torch.autograd.Function):
@@ -119,30 +95,34 @@ class PenetrationRef:
     n_points: int
 
 
+def penetration_np(c: np.ndarray, ref: PenetrationRef) -> tuple[float, np.ndarray, np.ndarray]:
+    """`penetration` at flat centres c (N, 3): (value, flat indices (H,) of the penetrating
+    spheres, each one's gradient (H, 3) (each index at most once))."""
+    pts = np.take(c, ref.near, axis=0)  # (np.take: fancy indexing of rows is several times slower)
+    step = pts - ref.centres
+    keep = np.flatnonzero(ref.clearance < np.sqrt(np.einsum("ki,ki->k", step, step)))
+    if not len(keep):
+        return 0.0, keep, np.zeros((0, 3), c.dtype)
+    phi, grad = ref.grid.evaluate(np.take(pts, keep, axis=0))
+    depth = ref.reach[keep] - phi
+    hit = np.flatnonzero(depth > 0.0)
+    depth = depth[hit]
+    return (float(np.dot(depth, depth)), ref.near[keep[hit]],
+            (-2.0 * depth)[:, None] * np.take(grad, hit, axis=0))  # ∂/∂c of depth²
+
+
 class _Penetration(torch.autograd.Function):
     @staticmethod
     def forward(ctx, centres, ref):  # type: ignore[override]
-        pts = centres.detach().numpy()[ref.near]
-        moved = np.sqrt(np.einsum("ki,ki->k", pts - ref.centres, pts - ref.centres))
-        keep = np.flatnonzero(ref.clearance < moved)
-        ctx.n_points, ctx.dtype = centres.shape[0], centres.dtype
-        ctx.index = ctx.push = None
-        if not len(keep):
-            return centres.new_zeros(())
-        phi, grad = ref.grid.evaluate(pts[keep])
-        depth = ref.reach[keep] - phi
-        hit = np.flatnonzero(depth > 0.0)
-        depth = depth[hit]
-        ctx.index = ref.near[keep[hit]]
-        ctx.push = (-2.0 * depth)[:, None] * grad[hit]  # ∂/∂c of depth², per hit
-        return torch.as_tensor(np.dot(depth, depth), dtype=centres.dtype)
+        value, ctx.index, ctx.push = penetration_np(centres.detach().numpy(), ref)
+        ctx.n_points = centres.shape[0]
+        return torch.as_tensor(value, dtype=centres.dtype)
 
     @staticmethod
     @once_differentiable
     def backward(ctx, grad):  # type: ignore[override]
-        out = np.zeros((ctx.n_points, 3), np.dtype(str(ctx.dtype).removeprefix("torch.")))
-        if ctx.index is not None:
-            out[ctx.index] = ctx.push * float(grad)  # each sphere of each frame at most once
+        out = np.zeros((ctx.n_points, 3), ctx.push.dtype)
+        out[ctx.index] = ctx.push * float(grad)
         return torch.from_numpy(out), None
 
 
@@ -168,35 +148,42 @@ class SelfPairsRef:
     n_frames: int
 
 
+def self_overlap_np(c: np.ndarray, ref: SelfPairsRef) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """`self_overlap` at flat centres c (N, 3): (value, first and second sphere indices (H,)
+    of the overlapping pairs, the gradient (H, 3) to each first sphere; the second's is its
+    negative)."""
+    step = c - ref.centres
+    moved = np.sqrt(np.einsum("ki,ki->k", step, step)).reshape(ref.n_frames, -1).max(1)
+    keep = np.flatnonzero(ref.slack < moved[ref.frame])
+    i, j, reach = ref.i[keep], ref.j[keep], ref.reach[keep]
+    diff = np.take(c, i, axis=0) - np.take(c, j, axis=0)
+    gap2 = np.einsum("ki,ki->k", diff, diff)
+    hit = np.flatnonzero(gap2 < reach * reach)
+    gap = np.sqrt(np.maximum(gap2[hit], 1e-12))
+    overlap = reach[hit] - gap
+    push = np.take(diff, hit, axis=0) * (overlap / gap)[:, None]
+    return float(np.dot(overlap, overlap)), i[hit], j[hit], -2.0 * push
+
+
+def add_pairs(out: np.ndarray, i: np.ndarray, j: np.ndarray, grad_i: np.ndarray) -> None:
+    """Accumulate a pair term's gradient into out (N, 3): grad_i to rows i, −grad_i to rows j."""
+    if len(i):
+        np.add.at(out, i, grad_i)
+        np.add.at(out, j, -grad_i)
+
+
 class _SelfOverlap(torch.autograd.Function):
     @staticmethod
     def forward(ctx, centres, ref):  # type: ignore[override]
-        c = centres.detach().numpy()
-        step = c - ref.centres
-        moved = np.sqrt(np.einsum("ki,ki->k", step, step)).reshape(ref.n_frames, -1).max(1)
-        keep = np.flatnonzero(ref.slack < moved[ref.frame])
-        ctx.n_points, ctx.dtype, ctx.i = centres.shape[0], centres.dtype, None
-        if len(keep):
-            i, j, reach = ref.i[keep], ref.j[keep], ref.reach[keep]
-            diff = c[i] - c[j]
-            gap2 = np.einsum("ki,ki->k", diff, diff)
-            hit = np.flatnonzero(gap2 < reach * reach)
-            if len(hit):
-                gap = np.sqrt(np.maximum(gap2[hit], 1e-12))
-                overlap = reach[hit] - gap
-                ctx.i, ctx.j = i[hit], j[hit]
-                ctx.push = diff[hit] * (overlap / gap)[:, None]
-                return torch.as_tensor(np.dot(overlap, overlap), dtype=centres.dtype)
-        return centres.new_zeros(())
+        value, ctx.i, ctx.j, ctx.grad_i = self_overlap_np(centres.detach().numpy(), ref)
+        ctx.n_points = centres.shape[0]
+        return torch.as_tensor(value, dtype=centres.dtype)
 
     @staticmethod
     @once_differentiable
     def backward(ctx, grad):  # type: ignore[override]
-        out = np.zeros((ctx.n_points, 3), np.dtype(str(ctx.dtype).removeprefix("torch.")))
-        if ctx.i is not None:
-            step = ctx.push * (-2.0 * float(grad))
-            np.add.at(out, ctx.i, step)
-            np.add.at(out, ctx.j, -step)
+        out = np.zeros((ctx.n_points, 3), ctx.grad_i.dtype)
+        add_pairs(out, ctx.i, ctx.j, ctx.grad_i * float(grad))
         return torch.from_numpy(out), None
 
 
@@ -204,35 +191,3 @@ def self_overlap(centres: torch.Tensor, ref: SelfPairsRef) -> torch.Tensor:
     """Σ relu(reach − ‖c_i − c_j‖)² over `ref`'s candidate pairs among flat centres (N, 3),
     checking only the pairs whose frame moved more than their slack (exact)."""
     return _SelfOverlap.apply(centres, ref)
-
-
-class _LinkPoints(torch.autograd.Function):
-    @staticmethod
-    def forward(ctx, rot, transl, point_map, split):  # type: ignore[override]
-        T, L = rot.shape[0], rot.shape[1]
-        links = torch.cat([rot, transl[..., None]], dim=-1).transpose(1, 2).reshape(T * 3, 4 * L)
-        posed = (links @ point_map).reshape(T, 3, -1).transpose(1, 2)
-        ctx.save_for_backward(point_map)
-        ctx.shape, ctx.split = (T, L), split
-        return posed[:, :split].contiguous(), posed[:, split:].contiguous()
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, g_first, g_rest):  # type: ignore[override]
-        (point_map,) = ctx.saved_tensors
-        T, L = ctx.shape
-        g = point_map.new_zeros(T, 3, point_map.shape[1])
-        if g_first is not None:
-            g[:, :, :ctx.split] = g_first.transpose(1, 2)
-        if g_rest is not None:
-            g[:, :, ctx.split:] = g_rest.transpose(1, 2)
-        g_links = (g.reshape(T * 3, -1) @ point_map.T).reshape(T, 3, L, 4).transpose(1, 2)
-        return g_links[..., :3], g_links[..., 3], None, None
-
-
-def link_points(rot: torch.Tensor, transl: torch.Tensor, point_map: torch.Tensor,
-                split: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """Points (T, P, 3) of link frames rot (T, L, 3, 3), transl (T, L, 3) and a constant
-    (4L, P) map whose column p holds point p's offset and a 1 in its link's four rows, as
-    the blocks of points [:split] and [split:], each contiguous."""
-    return _LinkPoints.apply(rot, transl, point_map, split)

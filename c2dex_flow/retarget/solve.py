@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from torch.autograd.function import once_differentiable
 
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.io.robot_traj import RobotTrajectory
@@ -39,10 +40,11 @@ from .fused import (
     PENE_SAFETY,
     PenetrationRef,
     SelfPairsRef,
-    link_points,
+    add_pairs,
     penetration,
-    quadratic_form,
+    penetration_np,
     self_overlap,
+    self_overlap_np,
     sphere_overlap,
 )
 from .init import motion_trajectory, smoothness
@@ -216,12 +218,12 @@ class RetargetObjective(torch.nn.Module):
         self.near_radii = radii.index_select(0, self.near)
         reach = self.near_radii.numpy() + cfg.pene_margin
         clearance = ((phi[near] - reach) / PENE_SAFETY).astype(c.dtype)
-        self.pene_ref = PenetrationRef(near, c[near], reach, clearance,
+        self.pene_ref = PenetrationRef(near, np.take(c, near, axis=0), reach, clearance,
                                        self.model.sdf_grid, len(c))
         if self.has_self:  # every pair of every frame, then those within `near_band`
             (i, j), pair_reach = self._self_pairs(self.hand.sphere_radii.to(local.dtype))
             i, j, pair_reach = i.numpy(), j.numpy(), pair_reach.numpy()
-            d = c[i] - c[j]
+            d = np.take(c, i, axis=0) - np.take(c, j, axis=0)  # (take: faster than c[i] for rows)
             gaps = np.sqrt(np.einsum("ki,ki->k", d, d))
             k = np.flatnonzero(gaps < pair_reach + cfg.near_band)
             self.self_ref = SelfPairsRef(i[k], j[k], pair_reach[k], i[k] // len(self.hand.sphere_radii),
@@ -276,21 +278,63 @@ class RetargetObjective(torch.nn.Module):
         and Laplacian terms as one quadratic form (`_fuse_quadratic`), penetration and
         self-collision only where the spheres' motion since `select_near` allows any
         (`refresh`: select again at this iteration's spheres first)."""
-        cfg, T = self.cfg, self.T
         q, rot_o, transl_o, smooth = motion()
         rot_l, trans_l = self.hand.link_frames(q, (rot_o, transl_o))  # posed at the FK's root
-        first, spheres = link_points(rot_l, trans_l, self.point_map.to(q.dtype), self.n_quad)
-        total = smooth * cfg.lambda_smooth
+        points = _PointTerms.apply(rot_l, trans_l, self, refresh)
+        return (smooth * self.cfg.lambda_smooth + points) / self.T
+
+    def _point_terms(self, rot_l: torch.Tensor, trans_l: torch.Tensor, refresh: bool
+                     ) -> tuple[float, torch.Tensor, torch.Tensor]:
+        """λ_contact L_contact + λ_Lap L_Lap + λ_pene L_pene + λ_self L_self (sums over frames)
+        of link frames (T, L, 3, 3), (T, L, 3) in the object frames, and its gradients to them.
+
+        Every point by one product with the point map, then numpy: the quadratic form,
+        penetration and self-collision through their prefilters (`fused.penetration_np`,
+        `fused.self_overlap_np`), and the gradients back through the same product."""
+        cfg, T, L = self.cfg, rot_l.shape[0], rot_l.shape[1]
+        point_map = self.point_map.to(rot_l.dtype)
+        links = torch.cat([rot_l, trans_l[..., None]], dim=-1).transpose(1, 2).reshape(T * 3, 4 * L)
+        posed = (links @ point_map).reshape(T, 3, -1).numpy()  # (T, 3, P)
+        n = self.n_quad
+        grad = np.zeros_like(posed)
+        value = 0.0
         if self.quad is not None:
-            total = total + quadratic_form(first, self.quad, self.quad_ref)
-        local = spheres.reshape(-1, 3)
+            e = posed[:, :, :n].transpose(0, 2, 1) - self.quad_ref.numpy()
+            he = np.matmul(self.quad.numpy(), e)
+            value += float(np.einsum("tmc,tmc->", e, he))
+            grad[:, :, :n] = 2.0 * he.transpose(0, 2, 1)
+        centres = np.ascontiguousarray(posed[:, :, n:].transpose(0, 2, 1)).reshape(-1, 3)
         if refresh:
-            self._refresh(local)
-        if self.near is None or len(self.near):  # nothing near the object: no term at all
-            total = total + cfg.lambda_pene * self._pene(local, prefilter=True)
+            self._refresh(torch.from_numpy(centres))
+        if self.pene_ref is None or (self.has_self and self.self_ref is None):  # never selected:
+            self._select_every(centres)  # every sphere, every pair
+        g_centres = np.zeros_like(centres)
+        if len(self.pene_ref.near):
+            v, index, g = penetration_np(centres, self.pene_ref)
+            value += cfg.lambda_pene * v
+            g_centres[index] += cfg.lambda_pene * g
         if self.has_self:
-            total = total + cfg.lambda_self * self._self_term(local, self.hand.sphere_radii.to(q.dtype))
-        return total / T
+            v, i, j, g = self_overlap_np(centres, self.self_ref)
+            value += cfg.lambda_self * v
+            add_pairs(g_centres, i, j, cfg.lambda_self * g)
+        grad[:, :, n:] = g_centres.reshape(T, -1, 3).transpose(0, 2, 1)
+        g_links = torch.from_numpy(grad).reshape(T * 3, -1) @ point_map.T
+        g_links = g_links.reshape(T, 3, L, 4).transpose(1, 2)
+        return value, g_links[..., :3], g_links[..., 3]
+
+    def _select_every(self, centres: np.ndarray) -> None:
+        """References that check every sphere and every self-collision pair (no refresh)."""
+        radii = self.hand.sphere_radii.to(torch.float64).repeat(self.T).numpy().astype(centres.dtype)
+        every = np.arange(len(centres))
+        never = np.full(len(centres), -np.inf, centres.dtype)
+        self.pene_ref = PenetrationRef(every, centres.copy(), radii + self.cfg.pene_margin, never,
+                                       self.model.sdf_grid, len(centres))
+        if self.has_self:
+            (i, j), reach = self._self_pairs(self.hand.sphere_radii.to(torch.float64))
+            i = i.numpy()
+            self.self_ref = SelfPairsRef(i, j.numpy(), reach.numpy().astype(centres.dtype),
+                                         i // len(self.hand.sphere_radii),
+                                         np.full(len(i), -np.inf, centres.dtype), centres.copy(), self.T)
 
     def forward(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
                 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
@@ -299,6 +343,20 @@ class RetargetObjective(torch.nn.Module):
         total = (c.lambda_contact * t["contact"] + c.lambda_lap * t["lap"] + c.lambda_pene * t["pene"]
                  + c.lambda_self * t["self"] + c.lambda_smooth * t["smooth"])
         return total, t
+
+
+class _PointTerms(torch.autograd.Function):
+    """`RetargetObjective._point_terms` as one autograd node (its gradient computed with it)."""
+
+    @staticmethod
+    def forward(ctx, rot_l, trans_l, objective, refresh):  # type: ignore[override]
+        value, ctx.g_rot, ctx.g_trans = objective._point_terms(rot_l.detach(), trans_l.detach(), refresh)
+        return torch.as_tensor(value, dtype=rot_l.dtype)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad):  # type: ignore[override]
+        return ctx.g_rot * grad, ctx.g_trans * grad, None, None
 
 
 def _to_object(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
