@@ -131,6 +131,7 @@ class RetargetObjective(torch.nn.Module):
         self.near_radii: torch.Tensor | None = None
         self.self_ref: SelfPairsRef | None = None
         self.pene_ref: PenetrationRef | None = None
+        self._pairs_np: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def _fuse_quadratic(self, dt: torch.dtype) -> None:
         """L_contact and L_Lap as one quadratic form per frame over e = (pads − targets,
@@ -221,8 +222,10 @@ class RetargetObjective(torch.nn.Module):
         self.pene_ref = PenetrationRef(near, np.take(c, near, axis=0), reach, clearance,
                                        self.model.sdf_grid, len(c))
         if self.has_self:  # every pair of every frame, then those within `near_band`
-            (i, j), pair_reach = self._self_pairs(self.hand.sphere_radii.to(local.dtype))
-            i, j, pair_reach = i.numpy(), j.numpy(), pair_reach.numpy()
+            if self._pairs_np is None:  # constant: every pair of every frame, built once
+                (i, j), pair_reach = self._self_pairs(self.hand.sphere_radii.to(local.dtype))
+                self._pairs_np = (i.numpy(), j.numpy(), pair_reach.numpy())
+            i, j, pair_reach = self._pairs_np
             d = np.take(c, i, axis=0) - np.take(c, j, axis=0)  # (take: faster than c[i] for rows)
             gaps = np.sqrt(np.einsum("ki,ki->k", d, d))
             k = np.flatnonzero(gaps < pair_reach + cfg.near_band)
