@@ -1,35 +1,23 @@
-"""Two loss terms of the solve as single autograd nodes with hand-written backwards (the
-solve's iteration is dominated by per-operation overhead, not arithmetic).
+"""Loss terms of the solve as single autograd nodes with hand-written backwards, or as numpy
+functions that return their gradients (the solve's iteration is dominated by per-operation
+overhead, not arithmetic).
 
-- `quadratic_form`: Σ_t e_tᵀ H_t e_t for symmetric H; the backward reuses H e (2 H e · g).
 - `sphere_overlap`: Σ relu(r_ij − ‖c_i − c_j‖)² over sphere pairs; only overlapping pairs
   carry a gradient, −2 o (c_i − c_j)/‖c_i − c_j‖ to c_i and its negative to c_j.
+- `penetration`: Σ relu(r − φ(c))² over the spheres near an object, querying the SDF only
+  for those that moved farther than their clearance since a reference (`PenetrationRef`);
+  the gradient is −2 relu(r − φ) ∇φ. In numpy: a dozen array operations, one SDF query.
+- `self_overlap`: `sphere_overlap` over candidate pairs, checking only those whose frame's
+  spheres moved more than the pair's slack since a reference (`SelfPairsRef`), in numpy.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
+import numpy as np
 import torch
 from torch.autograd.function import once_differentiable
-
-
-class _Quadratic(torch.autograd.Function):
-    @staticmethod
-    def forward(ctx, e, h):  # type: ignore[override]
-        he = h @ e
-        ctx.save_for_backward(he)
-        return (e * he).sum()
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, grad):  # type: ignore[override]
-        (he,) = ctx.saved_tensors
-        return he * (2.0 * grad), None
-
-
-def quadratic_form(e: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
-    """Σ_t e_tᵀ H_t e_t summed over the last axis too: e (T, M, C), H (T, M, M) symmetric and
-    constant (no gradient to it)."""
-    return _Quadratic.apply(e, h.detach())
 
 
 class _Overlap(torch.autograd.Function):
@@ -87,3 +75,119 @@ def temporal_smoothness(q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
                         scale: float) -> torch.Tensor:
     """Σ_t ‖Δq‖² + ‖ΔR‖²_F + ‖Δt / scale‖² over consecutive frames (T ≥ 2)."""
     return _Smoothness.apply(q, rot, transl, float(scale))
+
+
+PENE_SAFETY = 2.0  # the prefilter's allowance on the grid SDF's Lipschitz constant (1 if exact)
+
+
+@dataclass(frozen=True)
+class PenetrationRef:
+    """The spheres near the object at a reference state: flat indices `near` (K,) into the
+    (N, 3) centres, their centres then (K, 3), their reach r + margin (K,) and clearance
+    (φ − reach) / `PENE_SAFETY` (K,). Since φ is 1-Lipschitz, a sphere can reach the surface
+    only after moving farther than (φ − reach); the safety factor covers the grid's blend."""
+
+    near: np.ndarray
+    centres: np.ndarray
+    reach: np.ndarray
+    clearance: np.ndarray
+    grid: object  # geometry.sdf.SDFGrid (its `evaluate`)
+    n_points: int
+
+
+def penetration_np(c: np.ndarray, ref: PenetrationRef) -> tuple[float, np.ndarray, np.ndarray]:
+    """`penetration` at flat centres c (N, 3): (value, flat indices (H,) of the penetrating
+    spheres, each one's gradient (H, 3) (each index at most once))."""
+    pts = np.take(c, ref.near, axis=0)  # (np.take: fancy indexing of rows is several times slower)
+    step = pts - ref.centres
+    keep = np.flatnonzero(ref.clearance < np.sqrt(np.einsum("ki,ki->k", step, step)))
+    if not len(keep):
+        return 0.0, keep, np.zeros((0, 3), c.dtype)
+    phi, grad = ref.grid.evaluate(np.take(pts, keep, axis=0))
+    depth = ref.reach[keep] - phi
+    hit = np.flatnonzero(depth > 0.0)
+    depth = depth[hit]
+    return (float(np.dot(depth, depth)), ref.near[keep[hit]],
+            (-2.0 * depth)[:, None] * np.take(grad, hit, axis=0))  # ∂/∂c of depth²
+
+
+class _Penetration(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, centres, ref):  # type: ignore[override]
+        value, ctx.index, ctx.push = penetration_np(centres.detach().numpy(), ref)
+        ctx.n_points = centres.shape[0]
+        return torch.as_tensor(value, dtype=centres.dtype)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad):  # type: ignore[override]
+        out = np.zeros((ctx.n_points, 3), ctx.push.dtype)
+        out[ctx.index] = ctx.push * float(grad)
+        return torch.from_numpy(out), None
+
+
+def penetration(centres: torch.Tensor, ref: PenetrationRef) -> torch.Tensor:
+    """Σ relu(reach − φ(c))² over `ref`'s near spheres among flat centres (N, 3), skipping
+    those that cannot have reached the surface since `ref` (exact for a 1-Lipschitz φ)."""
+    return _Penetration.apply(centres, ref)
+
+
+@dataclass(frozen=True)
+class SelfPairsRef:
+    """Candidate self-collision pairs at a reference state: flat sphere indices `i`, `j` (n,),
+    reach r_i + r_j (n,), each pair's frame (n,) and slack (gap − reach) / 2 (n,), and the flat
+    centres then (N, 3) of `n_frames` frames. A pair can overlap only once a sphere of its
+    frame moved farther than its slack."""
+
+    i: np.ndarray
+    j: np.ndarray
+    reach: np.ndarray
+    frame: np.ndarray
+    slack: np.ndarray
+    centres: np.ndarray
+    n_frames: int
+
+
+def self_overlap_np(c: np.ndarray, ref: SelfPairsRef) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """`self_overlap` at flat centres c (N, 3): (value, first and second sphere indices (H,)
+    of the overlapping pairs, the gradient (H, 3) to each first sphere; the second's is its
+    negative)."""
+    step = c - ref.centres
+    moved = np.sqrt(np.einsum("ki,ki->k", step, step)).reshape(ref.n_frames, -1).max(1)
+    keep = np.flatnonzero(ref.slack < moved[ref.frame])
+    i, j, reach = ref.i[keep], ref.j[keep], ref.reach[keep]
+    diff = np.take(c, i, axis=0) - np.take(c, j, axis=0)
+    gap2 = np.einsum("ki,ki->k", diff, diff)
+    hit = np.flatnonzero(gap2 < reach * reach)
+    gap = np.sqrt(np.maximum(gap2[hit], 1e-12))
+    overlap = reach[hit] - gap
+    push = np.take(diff, hit, axis=0) * (overlap / gap)[:, None]
+    return float(np.dot(overlap, overlap)), i[hit], j[hit], -2.0 * push
+
+
+def add_pairs(out: np.ndarray, i: np.ndarray, j: np.ndarray, grad_i: np.ndarray) -> None:
+    """Accumulate a pair term's gradient into out (N, 3): grad_i to rows i, −grad_i to rows j."""
+    if len(i):
+        np.add.at(out, i, grad_i)
+        np.add.at(out, j, -grad_i)
+
+
+class _SelfOverlap(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, centres, ref):  # type: ignore[override]
+        value, ctx.i, ctx.j, ctx.grad_i = self_overlap_np(centres.detach().numpy(), ref)
+        ctx.n_points = centres.shape[0]
+        return torch.as_tensor(value, dtype=centres.dtype)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad):  # type: ignore[override]
+        out = np.zeros((ctx.n_points, 3), ctx.grad_i.dtype)
+        add_pairs(out, ctx.i, ctx.j, ctx.grad_i * float(grad))
+        return torch.from_numpy(out), None
+
+
+def self_overlap(centres: torch.Tensor, ref: SelfPairsRef) -> torch.Tensor:
+    """Σ relu(reach − ‖c_i − c_j‖)² over `ref`'s candidate pairs among flat centres (N, 3),
+    checking only the pairs whose frame moved more than their slack (exact)."""
+    return _SelfOverlap.apply(centres, ref)
