@@ -79,7 +79,7 @@ bench-retarget: setup
 data/dev/.made: | setup
 	$(C2DEX) synth --out data/dev --n 10 --seed 101 --difficulty medium && touch $@
 data/test/.made: | setup
-	$(C2DEX) synth --out data/test --n 20 --seed 202 --difficulty medium && touch $@
+	$(C2DEX) synth --out data/test --n 30 --seed 202 --difficulty medium && touch $@
 
 # HOI reconstruction judged against the truth (Table II numbers): full and w/o CC on the test set
 hoi-metrics: setup data/test/.made
