@@ -435,7 +435,7 @@ def test_fused_loss_equals_the_weighted_terms(box):
 def test_self_collision_prefilter_is_exact(box):
     """Between refreshes the self-collision term skips candidate pairs whose frame's spheres
     moved less than the pair's slack: the same value and gradient as checking every candidate."""
-    from c2dex_flow.retarget.fused import sphere_overlap
+    from c2dex_flow.retarget.fused import add_pairs, self_overlap_np, sphere_overlap
 
     hand = load_robot_hand("inspire", dtype=torch.float64)
     g = torch.Generator().manual_seed(3)
@@ -443,6 +443,7 @@ def test_self_collision_prefilter_is_exact(box):
     lo, hi = hand.limits[:, 0], hand.limits[:, 1]
     qa = lo + (hi - lo) * torch.rand(T, len(lo), generator=g, dtype=torch.float64)
     qb = (qa + 0.3 * torch.randn(T, len(lo), generator=g, dtype=torch.float64)).clamp(lo, hi)
+    qb[5:] = qa[5:]  # three frames stay where they were selected
     kp = hand.keypoints(qa).positions.numpy()
     poses = np.tile(np.eye(4), (T, 1, 1))
     poses[:, :3, 3] = [1.0, 0.0, 0.0]  # the object far away: only self-collision
@@ -451,19 +452,27 @@ def test_self_collision_prefilter_is_exact(box):
     rot, transl = torch.eye(3, dtype=torch.float64).expand(T, 3, 3), torch.zeros(T, 3, dtype=torch.float64)
     objective.select_near(qa, rot, transl)
     centres = objective.points_in_object(qb, rot, transl)[2].reshape(-1, 3).detach().requires_grad_(True)
-    fast = objective._self_term(centres, hand.sphere_radii)
-    ref = objective.self_ref
+    ref = objective.self_ref  # the candidates: pairs within `near_band` of touching at qa
     pairs = torch.as_tensor(np.concatenate([ref.i, ref.j]))
-    full = sphere_overlap(centres, pairs, torch.as_tensor(ref.reach))
+    full = sphere_overlap(centres, pairs, torch.as_tensor(ref.reach))  # every candidate, autograd
+    value, i, j, grad_i = self_overlap_np(centres.detach().numpy(), ref)
     assert float(full.detach()) > 0
-    assert float(fast.detach()) == pytest.approx(float(full.detach()), rel=1e-12)
-    (g_fast,), (g_full,) = torch.autograd.grad(fast, centres), torch.autograd.grad(full, centres)
-    assert torch.allclose(g_fast, g_full)
+    assert value == pytest.approx(float(full.detach()), rel=1e-12)
+    (g_full,) = torch.autograd.grad(full, centres)
+    g_fast = np.zeros_like(centres.detach().numpy())
+    add_pairs(g_fast, i, j, grad_i)
+    assert np.allclose(g_fast, g_full.numpy())
+    step = centres.detach().numpy() - ref.centres
+    moved = np.sqrt((step * step).sum(1)).reshape(T, -1).max(1)
+    checked = int((ref.slack < moved[ref.frame]).sum())
+    assert 0 < checked < len(ref.i)  # the prefilter skipped some candidates and checked some
 
 
 def test_penetration_prefilter_is_exact(box):
     """Between refreshes the penetration term queries only near spheres that moved farther
     than their clearance: the same value and gradient as querying every near sphere."""
+    from c2dex_flow.retarget.fused import penetration_np
+
     hand = load_robot_hand("inspire", dtype=torch.float64)
     q, kp = _motion(hand, T=5)
     T = len(q)
@@ -477,13 +486,15 @@ def test_penetration_prefilter_is_exact(box):
     moved = (qa + 0.05 * torch.randn(qa.shape, generator=torch.Generator().manual_seed(5),
                                      dtype=torch.float64)).clamp(hand.limits[:, 0], hand.limits[:, 1])
     centres = objective.points_in_object(moved, rot, transl)[2].reshape(-1, 3).detach().requires_grad_(True)
-    fast = objective._pene(centres, prefilter=True)
-    full = objective._pene(centres)
-    assert float(full.detach()) > 0
-    assert float(fast.detach()) == pytest.approx(float(full.detach()), rel=1e-9)
-    (g_fast,), (g_full,) = torch.autograd.grad(fast, centres), torch.autograd.grad(full, centres)
-    assert torch.allclose(g_fast, g_full, atol=1e-12)
+    full = objective._pene(centres)  # every near sphere, torch autograd
     ref = objective.pene_ref
+    value, index, grad = penetration_np(centres.detach().numpy(), ref)
+    assert float(full.detach()) > 0
+    assert value == pytest.approx(float(full.detach()), rel=1e-9)
+    (g_full,) = torch.autograd.grad(full, centres)
+    g_fast = np.zeros_like(centres.detach().numpy())
+    g_fast[index] = grad
+    assert np.allclose(g_fast, g_full.numpy(), atol=1e-12)
     step = centres.detach().numpy()[ref.near] - ref.centres
     queried = int((ref.clearance < np.sqrt((step * step).sum(1))).sum())
     assert 0 < queried < len(ref.near)  # the prefilter skipped some and queried some

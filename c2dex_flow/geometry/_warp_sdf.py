@@ -79,6 +79,24 @@ def _grid_sdf(
         grad[i] = slope
 
 
+def _arguments(points, table, origin, bounds, spacing, shape, need_grad, value, grad) -> dict:
+    """The kernel's `inputs` and `outputs` over torch tensors (shared by both launches)."""
+    return {
+        "inputs": [
+            wp.from_torch(points, dtype=wp.vec3),
+            wp.from_torch(table),
+            wp.vec3(*origin),
+            wp.vec3(*bounds),
+            float(spacing),
+            int(shape[1]),
+            int(shape[2]),
+            wp.vec3i(shape[0] - 2, shape[1] - 2, shape[2] - 2),
+            int(need_grad),
+        ],
+        "outputs": [wp.from_torch(value), wp.from_torch(grad, dtype=wp.vec3)],
+    }
+
+
 def evaluate(
     points: torch.Tensor,
     table: torch.Tensor,
@@ -93,23 +111,8 @@ def evaluate(
     value = torch.empty(count, dtype=torch.float32)
     grad = torch.empty((count if need_grad else 1, 3), dtype=torch.float32)
     with quiet_warp():
-        wp.launch(
-            _grid_sdf,
-            dim=count,
-            inputs=[
-                wp.from_torch(points, dtype=wp.vec3),
-                wp.from_torch(table),
-                wp.vec3(*origin),
-                wp.vec3(*bounds),
-                float(spacing),
-                int(shape[1]),
-                int(shape[2]),
-                wp.vec3i(shape[0] - 2, shape[1] - 2, shape[2] - 2),
-                int(need_grad),
-            ],
-            outputs=[wp.from_torch(value), wp.from_torch(grad, dtype=wp.vec3)],
-            device="cpu",
-        )
+        wp.launch(_grid_sdf, dim=count, device="cpu",
+                  **_arguments(points, table, origin, bounds, spacing, shape, need_grad, value, grad))
     return value, (grad if need_grad else None)
 
 
@@ -126,24 +129,9 @@ class RecordedQuery:
         self.grad = torch.zeros(capacity, 3, dtype=torch.float32)
         self._table = table  # the launch reads it: keep it alive
         with quiet_warp():
-            self.launch = wp.launch(
-                _grid_sdf,
-                dim=capacity,
-                inputs=[
-                    wp.from_torch(self.points, dtype=wp.vec3),
-                    wp.from_torch(table),
-                    wp.vec3(*origin),
-                    wp.vec3(*bounds),
-                    float(spacing),
-                    int(shape[1]),
-                    int(shape[2]),
-                    wp.vec3i(shape[0] - 2, shape[1] - 2, shape[2] - 2),
-                    1,
-                ],
-                outputs=[wp.from_torch(self.value), wp.from_torch(self.grad, dtype=wp.vec3)],
-                device="cpu",
-                record_cmd=True,
-            )
+            self.launch = wp.launch(_grid_sdf, dim=capacity, device="cpu", record_cmd=True,
+                                    **_arguments(self.points, table, origin, bounds, spacing, shape,
+                                                 True, self.value, self.grad))
         self._np = (self.points.numpy(), self.value.numpy(), self.grad.numpy())
 
     def __call__(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -4,11 +4,12 @@ overhead, not arithmetic).
 
 - `sphere_overlap`: Σ relu(r_ij − ‖c_i − c_j‖)² over sphere pairs; only overlapping pairs
   carry a gradient, −2 o (c_i − c_j)/‖c_i − c_j‖ to c_i and its negative to c_j.
-- `penetration`: Σ relu(r − φ(c))² over the spheres near an object, querying the SDF only
-  for those that moved farther than their clearance since a reference (`PenetrationRef`);
-  the gradient is −2 relu(r − φ) ∇φ. In numpy: a dozen array operations, one SDF query.
-- `self_overlap`: `sphere_overlap` over candidate pairs, checking only those whose frame's
-  spheres moved more than the pair's slack since a reference (`SelfPairsRef`), in numpy.
+- `penetration_np`: Σ relu(r − φ(c))² over the spheres near an object and its gradient
+  (−2 relu(r − φ) ∇φ), querying the SDF only for those that moved farther than their
+  clearance since a reference (`PenetrationRef`); a dozen array operations, one SDF query.
+- `self_overlap_np`: the `sphere_overlap` value and gradient over candidate pairs, checking
+  only those whose frame's spheres moved more than the pair's slack since a reference
+  (`SelfPairsRef`).
 """
 
 from __future__ import annotations
@@ -111,27 +112,6 @@ def penetration_np(c: np.ndarray, ref: PenetrationRef) -> tuple[float, np.ndarra
             (-2.0 * depth)[:, None] * np.take(grad, hit, axis=0))  # ∂/∂c of depth²
 
 
-class _Penetration(torch.autograd.Function):
-    @staticmethod
-    def forward(ctx, centres, ref):  # type: ignore[override]
-        value, ctx.index, ctx.push = penetration_np(centres.detach().numpy(), ref)
-        ctx.n_points = centres.shape[0]
-        return torch.as_tensor(value, dtype=centres.dtype)
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, grad):  # type: ignore[override]
-        out = np.zeros((ctx.n_points, 3), ctx.push.dtype)
-        out[ctx.index] = ctx.push * float(grad)
-        return torch.from_numpy(out), None
-
-
-def penetration(centres: torch.Tensor, ref: PenetrationRef) -> torch.Tensor:
-    """Σ relu(reach − φ(c))² over `ref`'s near spheres among flat centres (N, 3), skipping
-    those that cannot have reached the surface since `ref` (exact for a 1-Lipschitz φ)."""
-    return _Penetration.apply(centres, ref)
-
-
 @dataclass(frozen=True)
 class SelfPairsRef:
     """Candidate self-collision pairs at a reference state: flat sphere indices `i`, `j` (n,),
@@ -172,22 +152,3 @@ def add_pairs(out: np.ndarray, i: np.ndarray, j: np.ndarray, grad_i: np.ndarray)
         np.add.at(out, j, -grad_i)
 
 
-class _SelfOverlap(torch.autograd.Function):
-    @staticmethod
-    def forward(ctx, centres, ref):  # type: ignore[override]
-        value, ctx.i, ctx.j, ctx.grad_i = self_overlap_np(centres.detach().numpy(), ref)
-        ctx.n_points = centres.shape[0]
-        return torch.as_tensor(value, dtype=centres.dtype)
-
-    @staticmethod
-    @once_differentiable
-    def backward(ctx, grad):  # type: ignore[override]
-        out = np.zeros((ctx.n_points, 3), ctx.grad_i.dtype)
-        add_pairs(out, ctx.i, ctx.j, ctx.grad_i * float(grad))
-        return torch.from_numpy(out), None
-
-
-def self_overlap(centres: torch.Tensor, ref: SelfPairsRef) -> torch.Tensor:
-    """Σ relu(reach − ‖c_i − c_j‖)² over `ref`'s candidate pairs among flat centres (N, 3),
-    checking only the pairs whose frame moved more than their slack (exact)."""
-    return _SelfOverlap.apply(centres, ref)

@@ -41,9 +41,7 @@ from .fused import (
     PenetrationRef,
     SelfPairsRef,
     add_pairs,
-    penetration,
     penetration_np,
-    self_overlap,
     self_overlap_np,
     sphere_overlap,
 )
@@ -234,14 +232,10 @@ class RetargetObjective(torch.nn.Module):
         return len(near)
 
     def _self_term(self, centres: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
-        """Σ squared overlap of the self-collision pairs (flat centres (N, 3)); pairs that do
-        not overlap add nothing and have no gradient (`fused.sphere_overlap`). After
-        `select_near`, only the candidate pairs whose frame's spheres moved more than the
-        pair's slack are checked (`fused.self_overlap`, one node)."""
-        if self.self_ref is None:
-            (i, j), reach = self._self_pairs(radii)
-            return sphere_overlap(centres, torch.cat([i, j]), reach)
-        return self_overlap(centres, self.self_ref)
+        """Σ squared overlap of every self-collision pair (flat centres (N, 3)); pairs that do
+        not overlap add nothing and have no gradient (`fused.sphere_overlap`)."""
+        (i, j), reach = self._self_pairs(radii)
+        return sphere_overlap(centres, torch.cat([i, j]), reach)
 
     def terms(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
               ) -> dict[str, torch.Tensor]:
@@ -261,12 +255,8 @@ class RetargetObjective(torch.nn.Module):
         out["smooth"] = smoothness(q, rot, transl, cfg.transl_scale) / T
         return out
 
-    def _pene(self, local: torch.Tensor, prefilter: bool = False) -> torch.Tensor:
-        """Σ relu(r + margin − φ)² over the (near) spheres, flat centres (N, 3) in the object
-        frame; `prefilter`: only near spheres that moved far enough since `select_near` to
-        reach the surface are queried (`fused.penetration`, one node)."""
-        if prefilter and self.pene_ref is not None:
-            return penetration(local, self.pene_ref)
+    def _pene(self, local: torch.Tensor) -> torch.Tensor:
+        """Σ relu(r + margin − φ)² over the (near) spheres, flat centres (N, 3) in the object frame."""
         if self.near is not None:  # only spheres near the object can penetrate it
             pts, r = local.index_select(0, self.near), self.near_radii.to(local.dtype)
         else:
