@@ -116,6 +116,31 @@ def test_warp_and_torch_queries_agree(models):
     torch.testing.assert_close(results["warp"][1][:200].double(), numeric, atol=1e-3, rtol=0)
 
 
+def test_evaluate_matches_the_differentiable_query(models):
+    """`SDFGrid.evaluate` (values and gradients outside autograd; float32 through the recorded
+    Warp launch, which grows when more points come) gives what `query` and its backward give."""
+    grid = models["can"].sdf_grid
+    rng = np.random.default_rng(9)
+    lo, hi = models["can"].mesh.bounds
+    for count in (10, 5000, 12000):  # the third is beyond the first launch's capacity
+        query = rng.uniform(lo - 0.05, hi + 0.05, size=(count, 3))
+        for dtype in (np.float32, np.float64):
+            value, grad = grid.evaluate(query.astype(dtype))
+            points = torch.tensor(query, dtype=getattr(torch, np.dtype(dtype).name), requires_grad=True)
+            expected = grid.query(points)
+            expected.sum().backward()
+            assert value.dtype == dtype and grad.shape == (count, 3)
+            np.testing.assert_allclose(value, expected.detach().numpy(), atol=1e-6)
+            np.testing.assert_allclose(grad, points.grad.numpy(), atol=1e-4)
+    empty_value, empty_grad = grid.evaluate(np.zeros((0, 3), np.float32))
+    assert empty_value.shape == (0,) and empty_grad.shape == (0, 3)
+    with pytest.raises(ValueError, match=r"shape \(P, 3\)"):
+        grid.evaluate(np.zeros((4, 2), np.float32))
+    import pickle
+
+    assert pickle.loads(pickle.dumps(grid)).evaluate(query[:3].astype(np.float32))[0].shape == (3,)
+
+
 def test_gradient_is_surface_normal_near_surface(shape):
     name, model = shape
     points, normals = model.sample(500, seed=6)

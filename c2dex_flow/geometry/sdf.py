@@ -156,6 +156,8 @@ class SDFGrid:
         points = np.asarray(points)
         if points.ndim != 2 or points.shape[-1] != 3:
             raise ValueError(f"points must have shape (P, 3), got {tuple(points.shape)}")
+        if not len(points):
+            return np.zeros(0, points.dtype), np.zeros((0, 3), points.dtype)
         if points.dtype == np.float32 and warp_available():
             recorded = self._tables.get("recorded")
             if recorded is None or recorded.capacity < len(points):
