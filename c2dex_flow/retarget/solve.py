@@ -86,7 +86,7 @@ class RetargetObjective(torch.nn.Module):
         dt = hand.limits.dtype
         T = len(inputs.human_keypoints)
         self.T = T
-        poses = torch.as_tensor(inputs.object_poses, dtype=dt)
+        poses = torch.tensor(np.array(inputs.object_poses), dtype=dt)  # a copy: the input may be read-only
         self.register_buffer("obj_rot", poses[:, :3, :3].contiguous())
         self.register_buffer("obj_transl", poses[:, :3, 3].contiguous())
         # contact: active human fingers that the robot has a pad for
