@@ -483,6 +483,10 @@ def test_penetration_prefilter_is_exact(box):
     rot, transl = torch.eye(3, dtype=torch.float64).expand(T, 3, 3), torch.zeros(T, 3, dtype=torch.float64)
     qa = torch.as_tensor(q)
     objective.select_near(qa, rot, transl)
+    at_a = objective.points_in_object(qa, rot, transl)[2].reshape(-1, 3)
+    band = hand.sphere_radii.repeat(T) + objective.cfg.pene_margin + objective.cfg.near_band
+    every = torch.nonzero(box.sdf(at_a) < band).flatten()  # the SDF of every sphere, no box test
+    assert torch.equal(objective.near, every) and 0 < len(every) < len(at_a)
     moved = (qa + 0.05 * torch.randn(qa.shape, generator=torch.Generator().manual_seed(5),
                                      dtype=torch.float64)).clamp(hand.limits[:, 0], hand.limits[:, 1])
     centres = objective.points_in_object(moved, rot, transl)[2].reshape(-1, 3).detach().requires_grad_(True)

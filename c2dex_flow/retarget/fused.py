@@ -96,19 +96,31 @@ class PenetrationRef:
     n_points: int
 
 
-def penetration_np(c: np.ndarray, ref: PenetrationRef) -> tuple[float, np.ndarray, np.ndarray]:
+def squared_motion(c: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """‖c − reference‖² per row (N,) of flat centres (N, 3): what both prefilters compare."""
+    step = c - reference
+    return np.einsum("ki,ki->k", step, step)
+
+
+def penetration_np(c: np.ndarray, ref: PenetrationRef, moved2: np.ndarray | None = None
+                   ) -> tuple[float, np.ndarray, np.ndarray]:
     """`penetration` at flat centres c (N, 3): (value, flat indices (H,) of the penetrating
-    spheres, each one's gradient (H, 3) (each index at most once))."""
-    pts = np.take(c, ref.near, axis=0)  # (np.take: fancy indexing of rows is several times slower)
-    step = pts - ref.centres
-    keep = np.flatnonzero(ref.clearance < np.sqrt(np.einsum("ki,ki->k", step, step)))
+    spheres, each one's gradient (H, 3) (each index at most once)). `moved2`: the squared
+    motion of every centre since the reference (`squared_motion`), when already known."""
+    if moved2 is None:
+        near_moved2 = squared_motion(np.take(c, ref.near, axis=0), ref.centres)
+    else:
+        near_moved2 = moved2[ref.near]
+    # clearance < ‖motion‖, without a square root: a negative clearance always passes
+    keep = np.flatnonzero((ref.clearance < 0) | (ref.clearance * ref.clearance < near_moved2))
     if not len(keep):
         return 0.0, keep, np.zeros((0, 3), c.dtype)
-    phi, grad = ref.grid.evaluate(np.take(pts, keep, axis=0))
+    idx = ref.near[keep]
+    phi, grad = ref.grid.evaluate(np.take(c, idx, axis=0))  # (np.take: row fancy indexing is slower)
     depth = ref.reach[keep] - phi
     hit = np.flatnonzero(depth > 0.0)
     depth = depth[hit]
-    return (float(np.dot(depth, depth)), ref.near[keep[hit]],
+    return (float(np.dot(depth, depth)), idx[hit],
             (-2.0 * depth)[:, None] * np.take(grad, hit, axis=0))  # ∂/∂c of depth²
 
 
@@ -128,13 +140,15 @@ class SelfPairsRef:
     n_frames: int
 
 
-def self_overlap_np(c: np.ndarray, ref: SelfPairsRef) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+def self_overlap_np(c: np.ndarray, ref: SelfPairsRef, moved2: np.ndarray | None = None
+                    ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
     """`self_overlap` at flat centres c (N, 3): (value, first and second sphere indices (H,)
     of the overlapping pairs, the gradient (H, 3) to each first sphere; the second's is its
-    negative)."""
-    step = c - ref.centres
-    moved = np.sqrt(np.einsum("ki,ki->k", step, step)).reshape(ref.n_frames, -1).max(1)
-    keep = np.flatnonzero(ref.slack < moved[ref.frame])
+    negative). `moved2` as in `penetration_np`."""
+    if moved2 is None:
+        moved2 = squared_motion(c, ref.centres)
+    frame_moved2 = moved2.reshape(ref.n_frames, -1).max(1)[ref.frame]
+    keep = np.flatnonzero((ref.slack < 0) | (ref.slack * ref.slack < frame_moved2))
     i, j, reach = ref.i[keep], ref.j[keep], ref.reach[keep]
     diff = np.take(c, i, axis=0) - np.take(c, j, axis=0)
     gap2 = np.einsum("ki,ki->k", diff, diff)

@@ -44,6 +44,7 @@ from .fused import (
     penetration_np,
     self_overlap_np,
     sphere_overlap,
+    squared_motion,
 )
 from .init import motion_trajectory, smoothness
 from .laplacian import InteractionMesh
@@ -51,6 +52,8 @@ from .motion import ObjectFrameMotion
 from .params import MotionParams
 
 log = logging.getLogger(__name__)
+
+BOX_SLACK = 0.005  # m: allowance of the near-set box test for the grid SDF's error off the mesh
 
 
 @dataclass
@@ -130,6 +133,8 @@ class RetargetObjective(torch.nn.Module):
         self.self_ref: SelfPairsRef | None = None
         self.pene_ref: PenetrationRef | None = None
         self._pairs_np: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._centres_ref: np.ndarray | None = None  # the sphere centres at the last selection
+        self._box = np.asarray(inputs.object_model.mesh.bounds, np.float64)  # (2, 3), object frame
 
     def _fuse_quadratic(self, dt: torch.dtype) -> None:
         """L_contact and L_Lap as one quadratic form per frame over e = (pads − targets,
@@ -211,24 +216,32 @@ class RetargetObjective(torch.nn.Module):
         `fused.SelfPairsRef`) are taken here."""
         cfg, c = self.cfg, local.detach().numpy()
         radii = self.hand.sphere_radii.to(local.dtype).repeat(self.T)
-        phi = self.model.sdf_grid.evaluate(c)[0]
-        near = np.flatnonzero(phi < radii.numpy() + cfg.pene_margin + cfg.near_band)
+        band = radii.numpy() + cfg.pene_margin + cfg.near_band
+        # the surface lies in the mesh's box: a centre farther from the box than its band (plus
+        # the grid's error allowance) is not near, and its SDF is not needed
+        outside = np.maximum(np.maximum(self._box[0] - c, c - self._box[1]), 0.0)
+        candidates = np.flatnonzero(np.einsum("ki,ki->k", outside, outside) < (band + BOX_SLACK) ** 2)
+        phi = np.full(len(c), np.inf, c.dtype)
+        phi[candidates] = self.model.sdf_grid.evaluate(np.take(c, candidates, axis=0))[0]
+        near = np.flatnonzero(phi < band)
         self.near = torch.as_tensor(near)
         self.near_radii = radii.index_select(0, self.near)
         reach = self.near_radii.numpy() + cfg.pene_margin
         clearance = ((phi[near] - reach) / PENE_SAFETY).astype(c.dtype)
         self.pene_ref = PenetrationRef(near, np.take(c, near, axis=0), reach, clearance,
                                        self.model.sdf_grid, len(c))
+        self._centres_ref = c.copy()
         if self.has_self:  # every pair of every frame, then those within `near_band`
             if self._pairs_np is None:  # constant: every pair of every frame, built once
                 (i, j), pair_reach = self._self_pairs(self.hand.sphere_radii.to(local.dtype))
                 self._pairs_np = (i.numpy(), j.numpy(), pair_reach.numpy())
             i, j, pair_reach = self._pairs_np
             d = np.take(c, i, axis=0) - np.take(c, j, axis=0)  # (take: faster than c[i] for rows)
-            gaps = np.sqrt(np.einsum("ki,ki->k", d, d))
-            k = np.flatnonzero(gaps < pair_reach + cfg.near_band)
+            gap2 = np.einsum("ki,ki->k", d, d)
+            k = np.flatnonzero(gap2 < (pair_reach + cfg.near_band) ** 2)
+            slack = (0.5 * (np.sqrt(gap2[k]) - pair_reach[k])).astype(c.dtype)
             self.self_ref = SelfPairsRef(i[k], j[k], pair_reach[k], i[k] // len(self.hand.sphere_radii),
-                                         (0.5 * (gaps[k] - pair_reach[k])).astype(c.dtype), c.copy(), self.T)
+                                         slack, self._centres_ref, self.T)
         return len(near)
 
     def _self_term(self, centres: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
@@ -302,12 +315,13 @@ class RetargetObjective(torch.nn.Module):
         if self.pene_ref is None or (self.has_self and self.self_ref is None):  # never selected:
             self._select_every(centres)  # every sphere, every pair
         g_centres = np.zeros_like(centres)
+        moved2 = squared_motion(centres, self._centres_ref)  # both prefilters measure from there
         if len(self.pene_ref.near):
-            v, index, g = penetration_np(centres, self.pene_ref)
+            v, index, g = penetration_np(centres, self.pene_ref, moved2)
             value += cfg.lambda_pene * v
             g_centres[index] += cfg.lambda_pene * g
         if self.has_self:
-            v, i, j, g = self_overlap_np(centres, self.self_ref)
+            v, i, j, g = self_overlap_np(centres, self.self_ref, moved2)
             value += cfg.lambda_self * v
             add_pairs(g_centres, i, j, cfg.lambda_self * g)
         grad[:, :, n:] = g_centres.reshape(T, -1, 3).transpose(0, 2, 1)
@@ -322,6 +336,7 @@ class RetargetObjective(torch.nn.Module):
         never = np.full(len(centres), -np.inf, centres.dtype)
         self.pene_ref = PenetrationRef(every, centres.copy(), radii + self.cfg.pene_margin, never,
                                        self.model.sdf_grid, len(centres))
+        self._centres_ref = centres.copy()
         if self.has_self:
             (i, j), reach = self._self_pairs(self.hand.sphere_radii.to(torch.float64))
             i = i.numpy()
