@@ -435,7 +435,7 @@ def test_fused_loss_equals_the_weighted_terms(box):
 def test_self_collision_prefilter_is_exact(box):
     """Between refreshes the self-collision term skips candidate pairs whose frame's spheres
     moved less than the pair's slack: the same value and gradient as checking every candidate."""
-    from c2dex_flow.retarget.fused import add_pairs, self_overlap_np, sphere_overlap
+    from c2dex_flow.retarget.fused import add_pairs, self_overlap_np, sphere_overlap, squared_motion
 
     hand = load_robot_hand("inspire", dtype=torch.float64)
     g = torch.Generator().manual_seed(3)
@@ -455,15 +455,15 @@ def test_self_collision_prefilter_is_exact(box):
     ref = objective.self_ref  # the candidates: pairs within `near_band` of touching at qa
     pairs = torch.as_tensor(np.concatenate([ref.i, ref.j]))
     full = sphere_overlap(centres, pairs, torch.as_tensor(ref.reach))  # every candidate, autograd
-    value, i, j, grad_i = self_overlap_np(centres.detach().numpy(), ref)
+    moved2 = squared_motion(centres.detach().numpy(), objective.centres_ref)
+    value, i, j, grad_i = self_overlap_np(centres.detach().numpy(), ref, moved2)
     assert float(full.detach()) > 0
     assert value == pytest.approx(float(full.detach()), rel=1e-12)
     (g_full,) = torch.autograd.grad(full, centres)
     g_fast = np.zeros_like(centres.detach().numpy())
     add_pairs(g_fast, i, j, grad_i)
     assert np.allclose(g_fast, g_full.numpy())
-    step = centres.detach().numpy() - ref.centres
-    moved = np.sqrt((step * step).sum(1)).reshape(T, -1).max(1)
+    moved = np.sqrt(moved2).reshape(T, -1).max(1)
     checked = int((ref.slack < moved[ref.frame]).sum())
     assert 0 < checked < len(ref.i)  # the prefilter skipped some candidates and checked some
 
@@ -471,7 +471,7 @@ def test_self_collision_prefilter_is_exact(box):
 def test_penetration_prefilter_is_exact(box):
     """Between refreshes the penetration term queries only near spheres that moved farther
     than their clearance: the same value and gradient as querying every near sphere."""
-    from c2dex_flow.retarget.fused import penetration_np
+    from c2dex_flow.retarget.fused import penetration_np, squared_motion
 
     hand = load_robot_hand("inspire", dtype=torch.float64)
     q, kp = _motion(hand, T=5)
@@ -492,13 +492,13 @@ def test_penetration_prefilter_is_exact(box):
     centres = objective.points_in_object(moved, rot, transl)[2].reshape(-1, 3).detach().requires_grad_(True)
     full = objective._pene(centres)  # every near sphere, torch autograd
     ref = objective.pene_ref
-    value, index, grad = penetration_np(centres.detach().numpy(), ref)
+    moved2 = squared_motion(centres.detach().numpy(), objective.centres_ref)
+    value, index, grad = penetration_np(centres.detach().numpy(), ref, moved2)
     assert float(full.detach()) > 0
     assert value == pytest.approx(float(full.detach()), rel=1e-9)
     (g_full,) = torch.autograd.grad(full, centres)
     g_fast = np.zeros_like(centres.detach().numpy())
     g_fast[index] = grad
     assert np.allclose(g_fast, g_full.numpy(), atol=1e-12)
-    step = centres.detach().numpy()[ref.near] - ref.centres
-    queried = int((ref.clearance < np.sqrt((step * step).sum(1))).sum())
+    queried = int((ref.clearance < np.sqrt(moved2[ref.near])).sum())
     assert 0 < queried < len(ref.near)  # the prefilter skipped some and queried some

@@ -84,16 +84,14 @@ PENE_SAFETY = 2.0  # the prefilter's allowance on the grid SDF's Lipschitz const
 @dataclass(frozen=True)
 class PenetrationRef:
     """The spheres near the object at a reference state: flat indices `near` (K,) into the
-    (N, 3) centres, their centres then (K, 3), their reach r + margin (K,) and clearance
-    (φ − reach) / `PENE_SAFETY` (K,). Since φ is 1-Lipschitz, a sphere can reach the surface
-    only after moving farther than (φ − reach); the safety factor covers the grid's blend."""
+    (N, 3) centres, their reach r + margin (K,) and clearance (φ − reach) / `PENE_SAFETY` (K,).
+    Since φ is 1-Lipschitz, a sphere can reach the surface only after moving farther than
+    (φ − reach); the safety factor covers the grid's blend."""
 
     near: np.ndarray
-    centres: np.ndarray
     reach: np.ndarray
     clearance: np.ndarray
     grid: object  # geometry.sdf.SDFGrid (its `evaluate`)
-    n_points: int
 
 
 def squared_motion(c: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -102,15 +100,12 @@ def squared_motion(c: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return np.einsum("ki,ki->k", step, step)
 
 
-def penetration_np(c: np.ndarray, ref: PenetrationRef, moved2: np.ndarray | None = None
+def penetration_np(c: np.ndarray, ref: PenetrationRef, moved2: np.ndarray
                    ) -> tuple[float, np.ndarray, np.ndarray]:
-    """`penetration` at flat centres c (N, 3): (value, flat indices (H,) of the penetrating
-    spheres, each one's gradient (H, 3) (each index at most once)). `moved2`: the squared
-    motion of every centre since the reference (`squared_motion`), when already known."""
-    if moved2 is None:
-        near_moved2 = squared_motion(np.take(c, ref.near, axis=0), ref.centres)
-    else:
-        near_moved2 = moved2[ref.near]
+    """Σ relu(reach − φ)² at flat centres c (N, 3) and its gradient: (value, flat indices (H,)
+    of the penetrating spheres, each one's gradient (H, 3), each index at most once).
+    `moved2` (N,): every centre's squared motion since the reference (`squared_motion`)."""
+    near_moved2 = moved2[ref.near]
     # clearance < ‖motion‖, without a square root: a negative clearance always passes
     keep = np.flatnonzero((ref.clearance < 0) | (ref.clearance * ref.clearance < near_moved2))
     if not len(keep):
@@ -127,26 +122,23 @@ def penetration_np(c: np.ndarray, ref: PenetrationRef, moved2: np.ndarray | None
 @dataclass(frozen=True)
 class SelfPairsRef:
     """Candidate self-collision pairs at a reference state: flat sphere indices `i`, `j` (n,),
-    reach r_i + r_j (n,), each pair's frame (n,) and slack (gap − reach) / 2 (n,), and the flat
-    centres then (N, 3) of `n_frames` frames. A pair can overlap only once a sphere of its
-    frame moved farther than its slack."""
+    reach r_i + r_j (n,), each pair's frame (n,) and slack (gap − reach) / 2 (n,), among the
+    spheres of `n_frames` frames. A pair can overlap only once a sphere of its frame moved
+    farther than its slack."""
 
     i: np.ndarray
     j: np.ndarray
     reach: np.ndarray
     frame: np.ndarray
     slack: np.ndarray
-    centres: np.ndarray
     n_frames: int
 
 
-def self_overlap_np(c: np.ndarray, ref: SelfPairsRef, moved2: np.ndarray | None = None
+def self_overlap_np(c: np.ndarray, ref: SelfPairsRef, moved2: np.ndarray
                     ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """`self_overlap` at flat centres c (N, 3): (value, first and second sphere indices (H,)
-    of the overlapping pairs, the gradient (H, 3) to each first sphere; the second's is its
-    negative). `moved2` as in `penetration_np`."""
-    if moved2 is None:
-        moved2 = squared_motion(c, ref.centres)
+    """`sphere_overlap` over `ref`'s candidate pairs at flat centres c (N, 3), and its gradient:
+    (value, first and second sphere indices (H,) of the overlapping pairs, the gradient (H, 3)
+    to each first sphere; the second's is its negative). `moved2` as in `penetration_np`."""
     frame_moved2 = moved2.reshape(ref.n_frames, -1).max(1)[ref.frame]
     keep = np.flatnonzero((ref.slack < 0) | (ref.slack * ref.slack < frame_moved2))
     i, j, reach = ref.i[keep], ref.j[keep], ref.reach[keep]

@@ -27,15 +27,14 @@ class ObjectFrameMotion:
 
     def __init__(self, params: MotionParams, obj_rot: torch.Tensor, obj_transl: torch.Tensor) -> None:
         self.params = params
-        dt = params.x.dtype
-        np_dt = np.dtype(str(dt).removeprefix("torch."))
-        r_o = obj_rot.detach().to(dt).numpy().astype(np_dt)
-        t_o = obj_transl.detach().to(dt).numpy().astype(np_dt)
-        ref = params.rot_ref.detach().numpy().astype(np_dt)
-        t_ref = params.transl_ref.detach().numpy().astype(np_dt)
+        dt = params.x.dtype  # MotionParams keeps its buffers in this dtype
+        r_o = obj_rot.detach().to(dt).numpy()
+        t_o = obj_transl.detach().to(dt).numpy()
+        ref = params.rot_ref.detach().numpy()
+        t_ref = params.transl_ref.detach().numpy()
         self.const = {
             "n": params.n_joints, "scale": float(params.transl_scale),
-            "lo": params.lo.numpy().astype(np_dt), "span": params.span.numpy().astype(np_dt),
+            "lo": params.lo.numpy(), "span": params.span.numpy(),
             "finite": params.finite.numpy(), "ref": ref, "ref_t": ref.transpose(0, 2, 1).copy(),
             "t_ref": t_ref, "r_o": r_o,
             "c_rot": np.matmul(r_o.transpose(0, 2, 1), ref),

@@ -133,7 +133,7 @@ class RetargetObjective(torch.nn.Module):
         self.self_ref: SelfPairsRef | None = None
         self.pene_ref: PenetrationRef | None = None
         self._pairs_np: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._centres_ref: np.ndarray | None = None  # the sphere centres at the last selection
+        self.centres_ref: np.ndarray | None = None  # (N, 3) sphere centres at the last selection
         self._box = np.asarray(inputs.object_model.mesh.bounds, np.float64)  # (2, 3), object frame
 
     def _fuse_quadratic(self, dt: torch.dtype) -> None:
@@ -190,9 +190,22 @@ class RetargetObjective(torch.nn.Module):
         then one matrix product of the (T, 3, 4L) link transforms with the constant (4L, P)
         point map gives every point (instead of a 3×3 product per point)."""
         rot_l, trans_l = self.hand.link_frames(q, (rot_o, transl_o))  # posed at the FK's root
+        return self._posed(rot_l, trans_l).transpose(1, 2)
+
+    def _posed(self, rot_l: torch.Tensor, trans_l: torch.Tensor) -> torch.Tensor:
+        """Every point (T, 3, P) from link frames (T, L, 3, 3), (T, L, 3): one product of the
+        (3T, 4L) link transforms with the point map."""
         T, L = rot_l.shape[0], rot_l.shape[1]
         links = torch.cat([rot_l, trans_l[..., None]], dim=-1).transpose(1, 2).reshape(T * 3, 4 * L)
-        return (links @ self.point_map.to(q.dtype)).reshape(T, 3, -1).transpose(1, 2)
+        return (links @ self.point_map.to(rot_l.dtype)).reshape(T, 3, -1)
+
+    def _pairs(self, dtype: np.dtype) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`_self_pairs` in numpy (flat i, j and reach), built once."""
+        if self._pairs_np is None:
+            (i, j), reach = self._self_pairs(self.hand.sphere_radii.to(torch.float64))
+            self._pairs_np = (i.numpy(), j.numpy(), reach.numpy())
+        i, j, reach = self._pairs_np
+        return i, j, reach.astype(dtype, copy=False)
 
     def world_points(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -228,20 +241,16 @@ class RetargetObjective(torch.nn.Module):
         self.near_radii = radii.index_select(0, self.near)
         reach = self.near_radii.numpy() + cfg.pene_margin
         clearance = ((phi[near] - reach) / PENE_SAFETY).astype(c.dtype)
-        self.pene_ref = PenetrationRef(near, np.take(c, near, axis=0), reach, clearance,
-                                       self.model.sdf_grid, len(c))
-        self._centres_ref = c.copy()
+        self.pene_ref = PenetrationRef(near, reach, clearance, self.model.sdf_grid)
+        self.centres_ref = c.copy()
         if self.has_self:  # every pair of every frame, then those within `near_band`
-            if self._pairs_np is None:  # constant: every pair of every frame, built once
-                (i, j), pair_reach = self._self_pairs(self.hand.sphere_radii.to(local.dtype))
-                self._pairs_np = (i.numpy(), j.numpy(), pair_reach.numpy())
-            i, j, pair_reach = self._pairs_np
+            i, j, pair_reach = self._pairs(c.dtype)
             d = np.take(c, i, axis=0) - np.take(c, j, axis=0)  # (take: faster than c[i] for rows)
             gap2 = np.einsum("ki,ki->k", d, d)
             k = np.flatnonzero(gap2 < (pair_reach + cfg.near_band) ** 2)
             slack = (0.5 * (np.sqrt(gap2[k]) - pair_reach[k])).astype(c.dtype)
             self.self_ref = SelfPairsRef(i[k], j[k], pair_reach[k], i[k] // len(self.hand.sphere_radii),
-                                         slack, self._centres_ref, self.T)
+                                         slack, self.T)
         return len(near)
 
     def _self_term(self, centres: torch.Tensor, radii: torch.Tensor) -> torch.Tensor:
@@ -299,8 +308,7 @@ class RetargetObjective(torch.nn.Module):
         `fused.self_overlap_np`), and the gradients back through the same product."""
         cfg, T, L = self.cfg, rot_l.shape[0], rot_l.shape[1]
         point_map = self.point_map.to(rot_l.dtype)
-        links = torch.cat([rot_l, trans_l[..., None]], dim=-1).transpose(1, 2).reshape(T * 3, 4 * L)
-        posed = (links @ point_map).reshape(T, 3, -1).numpy()  # (T, 3, P)
+        posed = self._posed(rot_l, trans_l).numpy()  # (T, 3, P)
         n = self.n_quad
         grad = np.zeros_like(posed)
         value = 0.0
@@ -315,7 +323,7 @@ class RetargetObjective(torch.nn.Module):
         if self.pene_ref is None or (self.has_self and self.self_ref is None):  # never selected:
             self._select_every(centres)  # every sphere, every pair
         g_centres = np.zeros_like(centres)
-        moved2 = squared_motion(centres, self._centres_ref)  # both prefilters measure from there
+        moved2 = squared_motion(centres, self.centres_ref)  # both prefilters measure from there
         if len(self.pene_ref.near):
             v, index, g = penetration_np(centres, self.pene_ref, moved2)
             value += cfg.lambda_pene * v
@@ -331,18 +339,15 @@ class RetargetObjective(torch.nn.Module):
 
     def _select_every(self, centres: np.ndarray) -> None:
         """References that check every sphere and every self-collision pair (no refresh)."""
-        radii = self.hand.sphere_radii.to(torch.float64).repeat(self.T).numpy().astype(centres.dtype)
-        every = np.arange(len(centres))
-        never = np.full(len(centres), -np.inf, centres.dtype)
-        self.pene_ref = PenetrationRef(every, centres.copy(), radii + self.cfg.pene_margin, never,
-                                       self.model.sdf_grid, len(centres))
-        self._centres_ref = centres.copy()
+        dt = centres.dtype
+        radii = self.hand.sphere_radii.to(torch.float64).repeat(self.T).numpy().astype(dt)
+        self.pene_ref = PenetrationRef(np.arange(len(centres)), radii + self.cfg.pene_margin,
+                                       np.full(len(centres), -np.inf, dt), self.model.sdf_grid)
+        self.centres_ref = centres.copy()
         if self.has_self:
-            (i, j), reach = self._self_pairs(self.hand.sphere_radii.to(torch.float64))
-            i = i.numpy()
-            self.self_ref = SelfPairsRef(i, j.numpy(), reach.numpy().astype(centres.dtype),
-                                         i // len(self.hand.sphere_radii),
-                                         np.full(len(i), -np.inf, centres.dtype), centres.copy(), self.T)
+            i, j, reach = self._pairs(dt)
+            self.self_ref = SelfPairsRef(i, j, reach, i // len(self.hand.sphere_radii),
+                                         np.full(len(i), -np.inf, dt), self.T)
 
     def forward(self, q: torch.Tensor, rot: torch.Tensor, transl: torch.Tensor
                 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
