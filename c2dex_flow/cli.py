@@ -379,8 +379,9 @@ def _start_ns(text: str) -> int:
         ns = Decimal(text) * 1_000_000_000
     except InvalidOperation:
         raise PipelineError(f"--start-time {text!r}: expected seconds, e.g. 0 or 1700000000.5") from None
-    if ns < 0 or ns != ns.to_integral_value():
-        raise PipelineError(f"--start-time {text!r}: expected non-negative seconds with at most 9 decimals")
+    if not ns.is_finite() or ns < 0 or ns >= 2**63 or ns != ns.to_integral_value():  # int64 ns stamps
+        raise PipelineError(f"--start-time {text!r}: expected finite non-negative seconds (below 2^63 ns) "
+                            "with at most 9 decimals")
     return int(ns)
 
 

@@ -195,6 +195,20 @@ def test_g1_mount_matches_the_documented_geometry(tmp_path):
 
     m = mount_transform((0.1, 0, 0, 0, 0, math.pi / 2), "left", "inspire_left")
     np.testing.assert_allclose(m[:3, :3] @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+    with pytest.raises(ExportError, match="must be finite"):
+        mount_transform((float("nan"), 0, 0, 0, 0, 0), "left", "inspire_left")
+
+
+def test_start_time_refuses_what_an_int64_stamp_cannot_hold():
+    from c2dex_flow.cli import _start_ns
+    from c2dex_flow.flow.errors import PipelineError
+
+    assert _start_ns("1700000000.5") == 1_700_000_000_500_000_000
+    for bad in ("nan", "inf", "-1", "1e400", "0.0000000001", "soon"):
+        with pytest.raises(PipelineError, match="--start-time"):
+            _start_ns(bad)
+    with pytest.raises(ExportError, match="start time"):
+        ExportOptions(start_ns=2**63).check()
 
 
 # ---- CSV and NPZ -----------------------------------------------------------------------------

@@ -51,6 +51,8 @@ def mount_transform(mount: str | Sequence[float] | np.ndarray, side: str, hand: 
                               "(hands.md §1.2); pass the left one as a custom offset 'x y z roll pitch yaw'")
         return G1_RIGHT_MOUNT.copy()
     arr = np.asarray(mount, dtype=np.float64)
+    if not np.isfinite(arr).all():
+        raise ExportError(f"mount: every number must be finite, got {arr.ravel().tolist()}")
     if arr.shape == (6,):
         return xyz_rpy(arr[:3], arr[3:])
     if arr.shape == (4, 4) and np.allclose(arr[3], [0, 0, 0, 1]):

@@ -44,8 +44,8 @@ class ExportOptions:
                 raise ExportError(f"{name} {value!r}: expected one of {', '.join(map(str, allowed))}")
         if not self.namespace.startswith("/") or self.namespace.endswith("/") and self.namespace != "/":
             raise ExportError(f"namespace {self.namespace!r}: expected '/name' (no trailing slash)")
-        if int(self.start_ns) < 0:
-            raise ExportError(f"start time {self.start_ns} ns: must not be negative")
+        if not 0 <= int(self.start_ns) < 2**63:  # ROS time stamps are int64 ns
+            raise ExportError(f"start time {self.start_ns} ns: must be in [0, 2^63)")
         if not self.world_frame:
             raise ExportError("world frame: the name must not be empty")
         return self

@@ -50,10 +50,6 @@ class ExportTrajectory:
         k = np.arange(self.n_frames, dtype=np.float64)
         return int(start_ns) + np.round(k * 1e9 / self.fps).astype(np.int64)
 
-    def actuated_q(self) -> np.ndarray:
-        """(T, n) the actuated joints in `actuated` order."""
-        return self.q[:, [self.joint_names.index(n) for n in self.actuated]]
-
     def check(self) -> ExportTrajectory:
         """Raise ExportError unless the trajectory can be exported (frames, shapes, finite values)."""
         where = self.source or f"<{self.stage} trajectory>"

@@ -114,18 +114,6 @@ class Pipeline:
             raise PipelineError(f"{self.path}: unknown dataset '{name}' (known: {known})")
         return self.datasets[name]
 
-    def upstream_closure(self, names: Sequence[str]) -> list[str]:
-        """The named tasks or targets plus everything they read, in topological order."""
-        wanted: set[str] = set()
-        stack = list(self.expand_names(names))
-        while stack:
-            name = stack.pop()
-            if name in wanted:
-                continue
-            wanted.add(name)
-            stack.extend(i for i in self.tasks[name].inputs if i != SOURCE)
-        return [name for name in self.tasks if name in wanted]
-
     def expand_names(self, names: Sequence[str]) -> list[str]:
         if not names and self.default_targets:
             names = self.default_targets

@@ -18,12 +18,9 @@ and `to_commands` reports how many were.
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Sequence
 
 import numpy as np
-
-log = logging.getLogger(__name__)
 
 #: Our joint driving each motor, in the hardware command order.
 HW_JOINTS: tuple[str, ...] = ("pinky_proximal_joint", "ring_proximal_joint", "middle_proximal_joint",
