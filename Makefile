@@ -28,7 +28,6 @@ test-all: setup
 lint: setup
 	$(BIN)/ruff check c2dex_flow tasks datasets tests benchmarks examples
 
-# a small SynthHOI set, then the C2Dex pipeline on it; results and pictures land in results/
 # the whole method on a small SynthHOI set: all four tables and every sequence's report, in the
 # quick profile (fewer iterations, a smaller RL budget; the table captions say so)
 QUICK := --set tables.profile=quick --set hoi.iterations=300 --set retarget.solve.iterations=600 \
@@ -71,7 +70,7 @@ bench-rl: setup
 bench-reuse: setup
 	test -d data/synth || $(C2DEX) synth --out data/synth --n 4 --seed 0 --difficulty medium
 	MUJOCO_GL=egl $(C2DEX) run tables --dataset synth -j 2 $(QUICK)
-	$(BIN)/python benchmarks/bench_reuse.py
+	$(BIN)/python benchmarks/bench_reuse.py $(QUICK)
 bench-retarget: setup
 	$(BIN)/python benchmarks/bench_retarget.py
 

@@ -22,10 +22,6 @@ from c2dex_flow.flow.inspect import StatusWalker
 from c2dex_flow.flow.planner import Session
 
 ROOT = Path(__file__).resolve().parents[1]
-DEMO_SETS = ["tables.profile=quick", "hoi.iterations=300", "retarget.solve.iterations=600",
-             "sim.ppo.iterations=8", "sim.env.num_envs=8", "retarget.geort.fk_steps=400",
-             "retarget.geort.ik_steps=300", "retarget.geort.human_samples=5000",
-             "retarget.geort.sides=[right]"]                    # the Makefile's QUICK profile
 ALLOWED = {"retarget_solve", "gt_retarget_solve", "retarget_eval", "gt_retarget_eval", "replay",
            "rl_refine", "table_e2e", "table_ablation", "table_retarget"}
 
@@ -39,10 +35,12 @@ def _statuses(overrides: list[str], dataset: str):
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--dataset", default="synth")
-    parser.add_argument("--full-profile", action="store_true", help="the pipeline defaults, not the demo's")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="the parameters the tables ran with (`make bench-reuse` passes the "
+                             "Makefile's QUICK profile; none: the pipeline defaults)")
     parser.add_argument("--out", default=str(ROOT / "results" / "bench" / "reuse.json"))
     args = parser.parse_args()
-    overrides = [] if args.full_profile else list(DEMO_SETS)
+    overrides = args.overrides
     statuses = _statuses(overrides, args.dataset)
     missing = [s for s in statuses if s.key is None or s.state != "done"]
     if missing:
@@ -59,7 +57,7 @@ def main() -> None:
         row["shared_with_full"] += int(full.get((task, seq)) == key)
     changed = [*overrides, "retarget.solve.lambda_lap=400.0"]
     stale = Counter(s.node.task for s in _statuses(changed, args.dataset) if s.state != "done")
-    result = {"dataset": args.dataset, "profile": "full" if args.full_profile else "quick (make demo)",
+    result = {"dataset": args.dataset, "overrides": overrides or "none (the pipeline defaults)",
               "nodes": len(statuses), "artifacts": len(set(keys.values())),
               "shared_with_full": shared,
               "lambda_lap_change": {"stale_tasks": dict(sorted(stale.items())),

@@ -14,7 +14,7 @@ import numpy as np
 
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.hand import load_track_hand
-from c2dex_flow.hand.trajectory import trajectory_keypoints, trajectory_vertices
+from c2dex_flow.hand.trajectory import pose_hand
 from c2dex_flow.io.executed import read_executed
 from c2dex_flow.io.hoi import read_hoi
 from c2dex_flow.io.robot_traj import read_robot_traj
@@ -71,19 +71,19 @@ def report(ctx):
 
     hand = load_track_hand(solved.hand.backend, solved.hand.side, ctx.params["hand.mano_dir"], ctx.root)
     robot = load_robot_hand(traj.hand, side=traj.side)
-    if executed:
-        label, ex = next(iter(executed.items()))
+    exec_label, ex = next(iter(executed.items()), ("", None))
+    if ex is not None:
         robot_view = robot_track(robot, actuated_from(ex.joint_names, ex.q, robot.joint_names),
-                                 ex.wrist_rot, ex.wrist_transl, label)
+                                 ex.wrist_rot, ex.wrist_transl, exec_label)
     else:
         robot_view = robot_track(robot, traj.q, traj.wrist_rot, traj.wrist_transl, "retargeted")
-    exec_label = next(iter(executed), "")
-    exec_poses = poses(executed[exec_label].obj_rot, executed[exec_label].obj_transl) if executed else None
+    exec_poses = poses(ex.obj_rot, ex.obj_transl) if ex is not None else None
+    human = pose_hand(hand, solved.hand.pose, solved.hand.betas, solved.hand.rot, solved.hand.transl)
     scene = ReportScene(
         seq=ctx.seq, variant=ctx.variant, fps=solved.fps, camera=solved.camera,
         object_mesh=solved.object.mesh, object_poses=solved.object.poses,
-        hand_vertices=np.asarray(trajectory_vertices(hand, solved.hand), np.float64),
-        hand_faces=hand.faces.numpy(), hand_keypoints=np.asarray(trajectory_keypoints(hand, solved.hand)),
+        hand_vertices=human.vertices.numpy().astype(np.float64),  # one forward for both
+        hand_faces=hand.faces.numpy(), hand_keypoints=human.keypoints.numpy().astype(np.float64),
         robot=robot_view, contact_frame=np.asarray(targets["frame"], np.int64),
         contact_point=np.asarray(targets["target"], np.float64).reshape(-1, 3),
         executed_poses=exec_poses, executed_label=exec_label,
@@ -106,7 +106,7 @@ def report(ctx):
     cfg = ctx.params["report"]
     title = f"{ctx.seq} [{ctx.variant}]"
     videos = {"mp4v": ctx.out.path("overlay.mp4"), "VP80": ctx.out.path("overlay.webm")}  # webm: browsers
-    images = (cv2.imread(str(frames_art.file(n)), cv2.IMREAD_COLOR) for n in names)
+    images = (_read_frame(frames_art.file(n)) for n in names)
     n = write_overlay(videos, images, scene)
     freq = contact_frequency(solved.object.mesh.vertices, scene.contacts_canonical(), scene.contact_frame, T,
                              cfg["contact_radius"])
@@ -129,3 +129,11 @@ def report(ctx):
 
 
 __all__ = ["report"]
+
+
+def _read_frame(path) -> np.ndarray:
+    """A video frame image (BGR); a one-line error names one OpenCV cannot decode."""
+    image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if image is None:
+        raise ValueError(f"{path}: not an image OpenCV can decode")
+    return image

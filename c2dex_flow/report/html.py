@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from urllib.parse import quote
 
+from c2dex_flow.io.validate import atomic_write_text
+
 log = logging.getLogger(__name__)
 
 #: (file stem, what it is, how to make it)
@@ -162,10 +164,7 @@ def write_index(folder: Path | str, dataset: str, entries: list[SequenceEntry]) 
     page = ("<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>C2Dex results: "
             f"{html.escape(dataset)}</title><style>{STYLE}</style></head><body>\n"
             + "\n".join(body) + "\n</body></html>\n")
-    target = folder / "index.html"
-    tmp = target.with_suffix(".html.tmp")
-    tmp.write_text(page)
-    tmp.replace(target)
+    target = atomic_write_text(folder / "index.html", page)
     log.info("wrote %s (%d sequences)", target, len(entries))
     return target
 

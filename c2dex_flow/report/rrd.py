@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from c2dex_flow.io.poses import invert_pose
+
 from .curves import ErrorCurves
 from .scene import HAND_BONES, ReportScene
 
@@ -63,9 +65,10 @@ def write_recording(path: Path | str, scene: ReportScene, curves: ErrorCurves | 
         _log_static(rr, rec, scene)
         frames = iter(images) if (images is not None and config.images) else None
         all_hand = np.ones(21, bool)
+        cam_to_world = invert_pose(scene.camera.world_to_cam)  # all frames at once
         for t in range(scene.n_frames):
             rec.set_time(TIMELINE, sequence=t)
-            c2w = np.linalg.inv(scene.camera.world_to_cam[t])
+            c2w = cam_to_world[t]
             rec.log("world/camera", rr.Transform3D(translation=c2w[:3, 3], mat3x3=c2w[:3, :3]))
             if frames is not None:
                 data = next(frames, None)
