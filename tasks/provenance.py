@@ -1,6 +1,7 @@
 """Where a table's numbers came from, for its caption: the sequences' generator, the budget."""
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 
@@ -23,3 +24,23 @@ def budget(params) -> str:
     return (f"{p['tables.profile']} profile: HOI {p['hoi.iterations']} iterations, retargeting "
             f"{p['retarget.solve.iterations']} iterations, PPO {p['sim.ppo.iterations']} iterations × "
             f"{p['sim.env.num_envs']} envs")
+
+
+def collect(artifacts: dict, name_of: Callable[[str, dict], str | None], columns, table: str | None = None
+            ) -> tuple[dict[str, list[dict[str, float]]], set[str], set[str]]:
+    """Per-sequence rows of `variant/seq`-labelled evaluation artifacts: ({method: [{column:
+    value}]}, the sequences, the generators). `name_of(variant, table)` names a row's method, or
+    None to leave it out; `table` is the artifact's table to read (its only one by default)."""
+    per_seq: dict[str, list[dict[str, float]]] = {}
+    seqs: set[str] = set()
+    generators: set[str] = set()
+    for label, art in sorted(artifacts.items()):
+        variant, seq = label.split("/", 1)
+        t = art.table(table) if table else art.table()
+        name = name_of(variant, t)
+        if name is None:
+            continue
+        seqs.add(seq)
+        generators.update(str(g) for g in t.get("generator", ["unknown"]))
+        per_seq.setdefault(name, []).append({k: float(t[k][0]) for k in columns})
+    return per_seq, seqs, generators

@@ -8,7 +8,7 @@ functions read artifacts, call it, and write the robot trajectory (`robot.parque
 
 
 import numpy as np
-from c2dex_tasks.provenance import generator
+from c2dex_tasks.provenance import collect, generator
 
 from c2dex_flow.flow.errors import NotAvailable
 from c2dex_flow.hand import load_track_hand
@@ -187,16 +187,8 @@ def retarget_table(ctx):
 
 
 def _method_table(ctx, eval_input: str, stem: str, source: str) -> None:
-    per_seq: dict[str, list[dict[str, float]]] = {}
-    generators: set[str] = set()
-    seqs: set[str] = set()
-    for label, art in sorted(ctx.input(eval_input).items()):
-        variant, seq = label.split("/", 1)
-        t = art.table()
-        seqs.add(seq)
-        generators.update(t.get("generator", ["unknown"]))
-        per_seq.setdefault(row_name(t["method"][0], variant), []).append(
-            {k: float(t[k][0]) for k in TABLE_COLUMNS})
+    per_seq, seqs, generators = collect(ctx.input(eval_input), lambda v, t: row_name(t["method"][0], v),
+                                        TABLE_COLUMNS)
     rows = method_means(per_seq, TABLE_COLUMNS, order=METHOD_ORDER)
     caption = (f"Retargeting to the robot hand '{ctx.params['retarget.hand']}' from the {source} of "
                f"dataset '{ctx.dataset}' "

@@ -4,7 +4,7 @@ and typesets them. Each writes `<stem>.{csv,md,tex}`; success columns are fracti
 and counts in the paper's style (26/45) in the Markdown and LaTeX.
 """
 
-from c2dex_tasks.provenance import budget
+from c2dex_tasks.provenance import budget, collect
 
 from c2dex_flow.report.tables import count_cell, latex_tabular, markdown_table, method_means
 
@@ -35,17 +35,8 @@ def _write(ctx, stem: str, header_csv, header_md, header_tex, rows_csv, rows_typ
 
 def _success_table(ctx, methods: dict[str, str], stem: str, what: str) -> None:
     """Rows from `rl_refine`'s per-sequence metrics of each variant in `methods`."""
-    per_seq: dict[str, list[dict[str, float]]] = {}
-    seqs: set[str] = set()
-    generators: set[str] = set()
-    for label, art in sorted(ctx.input("rl_refine").items()):
-        variant, seq = label.split("/", 1)
-        if variant not in methods:
-            continue
-        t = art.table("metrics")
-        seqs.add(seq)
-        generators.update(str(g) for g in t.get("generator", ["unknown"]))
-        per_seq.setdefault(methods[variant], []).append({k: float(t[k][0]) for k in E2E_COLUMNS})
+    per_seq, seqs, generators = collect(ctx.input("rl_refine"), lambda v, _: methods.get(v), E2E_COLUMNS,
+                                        "metrics")
     missing = [m for m in methods.values() if m not in per_seq]
     if missing:
         raise ValueError(f"{stem}: no executed sequences for {', '.join(missing)} (run its variants)")
@@ -74,18 +65,8 @@ def table_ablation(ctx):
 
 def table_hoi(ctx):
     """Table II: the imported estimate (`init`), w/o CC and C2Dex against the ground truth."""
-    per_seq: dict[str, list[dict[str, float]]] = {}
-    seqs: set[str] = set()
-    generators: set[str] = set()
     names = {"full": "c2dex", "wo_cc": "wo_cc"}
-    for label, art in sorted(ctx.input("hoi_eval").items()):
-        variant, seq = label.split("/", 1)
-        if variant not in names:
-            continue
-        t = art.table()
-        seqs.add(seq)
-        generators.update(str(g) for g in t.get("generator", ["unknown"]))
-        per_seq.setdefault(names[variant], []).append({k: float(t[k][0]) for k in HOI_COLUMNS})
+    per_seq, seqs, generators = collect(ctx.input("hoi_eval"), lambda v, _: names.get(v), HOI_COLUMNS)
     init_seen: set[str] = set()
     for label, art in sorted(ctx.input("init_eval").items()):
         seq = label.split("/", 1)[1]
