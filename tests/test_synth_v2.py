@@ -1,19 +1,18 @@
-"""SynthHOI generator versions: synthhoi-v1 reproduced bit for bit, and what synthhoi-v2 adds
+"""SynthHOI generator versions: synthhoi-v1 reproduced (by value, on any processor), and what synthhoi-v2 adds
 (guessed intrinsics, slip / finger motion / regrasps within holds, along-ray-dominated errors,
 tracker jumps, viewpoints, perception smoothing, the no-contact sequence)."""
 
 from __future__ import annotations
 
-import hashlib
 import json
+import shutil
 import subprocess
 import sys
+from pathlib import Path
 
-import cv2
+import content_reference
 import numpy as np
 import pytest
-import scipy
-import torch
 import trimesh
 from test_synth import _world_hand, assert_ground_truth_sane
 
@@ -30,52 +29,24 @@ from c2dex_flow.synth.truth import ground_truth_in_camera
 OBJECTS = ("005_tomato_soup_can", "055_baseball", "004_sugar_box")
 V2 = SynthConfig(n=3, seed=7, difficulty="medium", min_frames=40, max_frames=60, objects=OBJECTS)
 
-# synthhoi-v1, seq 0 of V2's settings, as main's code wrote it before v2 existed (ea764ab): the
-# sha256 of "path:content-digest" lines (npz arrays, text files, meta.json without "generator",
-# GLB bytes), and of the video bytes. Bitwise results need the same libraries (and CPU family).
-V1_REFERENCE = "2c765cd5d4c7ca7c5733194527e5ecc60cc4abf5ccb7da5f10aaafc46f6aaa22"
-V1_VIDEO = "ef3c224fb4fc0a4e2e9c9457660690970eb36be3131f69c1737844e832be79e0"
-# The same generator code and pinned libraries give other bytes on another CPU (float kernels
-# differ, e.g. AVX-512 against AVX2): each recorded platform's (tree, video) digests, all of them
-# the v1 generator of commit bdcd350. A code change that alters v1 matches none of them.
-V1_PLATFORMS = {
-    "2026-12-15 machine (CPU model not recorded)": (V1_REFERENCE, V1_VIDEO),
-    "AMD EPYC (2026-12-17)": ("34959ab823e6dee4e17b2d0094129b9714b66e82ac4847c081ca25eaf334c73b",
-                              "e08698ea48079dd6bd6cb903faa0249456bc1d5711c6b510af16d851d76cc2c5"),
-}
-V1_LIBRARIES = {"numpy": "2.4.6", "torch": "2.13.0+cpu", "cv2": "5.1.0", "trimesh": "5.2.4",
-                "scipy": "1.17.1"}
-
-
-def _content_digest(folder) -> tuple[str, str]:
-    lines, video = [], ""
-    for f in sorted(p for p in folder.rglob("*") if p.is_file()):
-        rel = str(f.relative_to(folder))
-        h = hashlib.sha256()
-        if f.suffix == ".npz":
-            with np.load(f) as z:
-                for k in sorted(z.files):
-                    a = z[k]
-                    h.update(k.encode())
-                    h.update(str(a.dtype).encode())
-                    h.update(str(a.shape).encode())
-                    h.update(np.ascontiguousarray(a).tobytes())
-        elif f.name == "meta.json":
-            meta = json.loads(f.read_text())
-            meta.pop("generator", None)
-            h.update(json.dumps(meta, sort_keys=True).encode())
-        else:
-            h.update(f.read_bytes())
-        if rel == "video.mp4":
-            video = h.hexdigest()
-        else:
-            lines.append(f"{rel}:{h.hexdigest()}\n")
-    return hashlib.sha256("".join(lines).encode()).hexdigest(), video
+# synthhoi-v1, seq 0 of V2's settings, summarised by content (tests/content_reference.py) from
+# what the v1 generator writes. Made on 2026-12-20 (AMD EPYC) with the code of ba700c9, which
+# wrote the same bytes there as the code of ea764ab, the last before v2 existed. Checked by value,
+# within tolerances no platform difference crosses, so that it holds on any processor.
+V1_REFERENCE = Path(__file__).parent / "fixtures" / "synthhoi_v1" / "seq_0000"
+V1 = SynthConfig(**{**V2.__dict__, "generator": "synthhoi-v1"})
 
 
 @pytest.fixture(scope="module")
 def hand():
     return load_human_hand("anny")
+
+
+@pytest.fixture(scope="module")
+def v1_dir(tmp_path_factory, hand):
+    out = tmp_path_factory.mktemp("synth_v1")
+    gen.generate_sequence(out, 0, V1, hand)
+    return out / "seq_0000"
 
 
 @pytest.fixture(scope="module")
@@ -95,19 +66,55 @@ def no_contact_dir(tmp_path_factory, hand):
     return out / "seq_0000"
 
 
-def test_v1_reproduces_the_first_benchmark(tmp_path, hand):
-    versions = {"numpy": np.__version__, "torch": torch.__version__, "cv2": cv2.__version__,
-                "trimesh": trimesh.__version__, "scipy": scipy.__version__}
-    if versions != V1_LIBRARIES:
-        pytest.skip(f"reference digests were made with {V1_LIBRARIES}, not {versions}")
-    cfg = SynthConfig(**{**V2.__dict__, "generator": "synthhoi-v1"})
-    gen.generate_sequence(tmp_path, 0, cfg, hand)
-    folder = tmp_path / "seq_0000"
-    meta = json.loads((folder / "gt/meta.json").read_text())
+def _against_reference(folder_or_summary) -> list[str]:
+    got = folder_or_summary if isinstance(folder_or_summary, tuple) else \
+        content_reference.summarise(folder_or_summary)
+    return content_reference.compare(got, content_reference.load(V1_REFERENCE))
+
+
+def test_v1_reproduces_the_first_benchmark(v1_dir):
+    meta = json.loads((v1_dir / "gt/meta.json").read_text())
     assert meta["generator"] == "synthhoi-v1" and list(meta)[-1] == "generator"  # the one added key
     assert "no_contact" not in meta and "hold" not in meta
-    digest = _content_digest(folder)
-    assert digest in V1_PLATFORMS.values(), f"v1 bytes {digest} match no recorded platform"
+    problems = _against_reference(v1_dir)
+    assert not problems, "v1 differs from its reference:\n" + "\n".join(problems)
+
+
+def test_v1_reference_sees_a_changed_noise_draw(tmp_path, hand, monkeypatch):
+    """The comparison can fail: the object tracker's noise drawn from another stream (the v1
+    code path otherwise unchanged) is caught and named by file."""
+    real = gen.observe_object_poses
+    monkeypatch.setattr(gen, "observe_object_poses",
+                        lambda poses, noise, rng: real(poses, noise, np.random.default_rng(1)))
+    gen.generate_sequence(tmp_path, 0, V1, hand)
+    problems = _against_reference(tmp_path / "seq_0000")
+    assert any(p.startswith("ob_in_cam/") for p in problems), problems
+    assert not any(p.startswith("gt/hand.npz") for p in problems), problems  # the truth is untouched
+
+
+def test_v1_reference_sees_small_local_changes(v1_dir, tmp_path):
+    """One pose 1 mm off, one contact flag flipped, a 24×24-pixel blob in one kept frame: each is
+    reported, and nothing else; the unchanged copy passes."""
+    copy = tmp_path / "seq"
+    shutil.copytree(v1_dir, copy)
+    assert _against_reference(copy) == []
+
+    pose_file = copy / "ob_in_cam" / "000017.txt"
+    pose = np.loadtxt(pose_file)
+    pose[0, 3] += 0.001
+    np.savetxt(pose_file, pose)
+    with np.load(copy / "gt/contacts.npz") as z:
+        contacts = {k: z[k] for k in z.files}
+    contacts["contact"][5, 7] = ~contacts["contact"][5, 7]
+    np.savez(copy / "gt/contacts.npz", **contacts)
+    summary, arrays = content_reference.summarise(copy)
+    name = next(k for k in arrays if k.startswith("video.mp4#frame") and k != "video.mp4#frame0")
+    frame = arrays[name].copy()
+    frame[200:224, 300:324] = 255 - frame[200:224, 300:324]
+    arrays[name] = frame  # as if the video decoded so
+
+    problems = _against_reference((summary, arrays))
+    assert [p.split(":")[0] for p in problems] == ["gt/contacts.npz", "ob_in_cam/000017.txt", name], problems
 
 
 def test_generator_is_validated():
