@@ -236,11 +236,15 @@ tasks:
     fn: tasks/retarget.py:gt_retarget_eval
     inputs: [source, gt_retarget_solve, ground_truth]
     params: [hand.mano_dir]
+  human_retarget_eval:     # Table III's `human` row: the true hand scored by the same functions
+    fn: tasks/retarget.py:human_retarget_eval
+    inputs: [source, ground_truth]
+    params: [hand.mano_dir]
   table_retarget:
     fn: tasks/retarget.py:table_retarget
     scope: report
     variants: [full, dexpilot, anyteleop, geort]
-    inputs: [gt_retarget_eval]
+    inputs: [gt_retarget_eval, human_retarget_eval]
     params: [retarget.hand, tables.profile, retarget.solve.iterations]
     export: {table_retarget.csv: "results/{dataset}/table_retarget.csv",
              table_retarget.md: "results/{dataset}/table_retarget.md",
@@ -256,10 +260,28 @@ tasks:
     inputs: [source, retarget_solve, hoi_solve, ground_truth, gt_convex]
     params: [sim.scene, sim.register, sim.grip, sim.select, sim.env, sim.ppo]
     export: {curve.png: "results/{dataset}/figures/{seq}_{variant}_rl_curve.png"}
+  # calibration rows (issue 19): `static` (the object never moved) and `oracle` (the true HOI
+  # through the C2Dex retargeting of Table III, then the same replay and refinement)
+  static_exec:
+    fn: tasks/sim.py:static_exec
+    inputs: [source, ground_truth]
+  oracle_replay:
+    fn: tasks/sim.py:oracle_replay
+    inputs: [source, gt_retarget_solve, ground_truth, gt_convex]
+    params: [sim.scene, sim.grip]
+  oracle_rl_refine:
+    fn: tasks/sim.py:oracle_rl_refine
+    inputs: [source, gt_retarget_solve, ground_truth, gt_convex]
+    params: [sim.scene, sim.grip, sim.select, sim.env, sim.ppo]
+  calibration:
+    fn: tasks/sim.py:calibration
+    scope: report
+    variants: [full]       # one oracle per sequence, whatever variants the reading table spans
+    inputs: [static_exec, oracle_replay, oracle_rl_refine]
   rl_eval:
     fn: tasks/sim.py:rl_eval
     scope: report
-    inputs: [replay, rl_refine]
+    inputs: [replay, rl_refine, calibration]
     export: {rl_success.csv: "results/{dataset}/rl_success.csv"}
 
   # --- the paper's Tables I, II, IV (issue 11; tasks/tables.py); each spans its own variants ---
@@ -267,7 +289,7 @@ tasks:
     fn: tasks/tables.py:table_e2e
     scope: report
     variants: [full, kp_vector, kp_dexpilot]
-    inputs: [rl_refine]
+    inputs: [rl_refine, calibration]
     params: [tables.profile, hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
     export: {table_e2e.csv: "results/{dataset}/table_e2e.csv", table_e2e.md: "results/{dataset}/table_e2e.md",
              table_e2e.tex: "results/{dataset}/table_e2e.tex"}
@@ -283,7 +305,7 @@ tasks:
     fn: tasks/tables.py:table_ablation
     scope: report
     variants: [wo_cc, wo_lap, wo_cpl, full]
-    inputs: [rl_refine]
+    inputs: [rl_refine, calibration]
     params: [tables.profile, hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
     export: {table_ablation.csv: "results/{dataset}/table_ablation.csv",
              table_ablation.md: "results/{dataset}/table_ablation.md",

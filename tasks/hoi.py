@@ -14,7 +14,7 @@ from c2dex_flow.hand import load_track_hand
 from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
 from c2dex_flow.hoi.evaluate import EvalConfig, Truth, score_contacts, score_hand
 from c2dex_flow.hoi.solve import HOISolveConfig, solve_hoi
-from c2dex_flow.io.hoi import read_hoi, write_hoi
+from c2dex_flow.io.hoi import read_held_labels, read_hoi, write_hoi
 from c2dex_flow.sim.displacement import SDConfig
 
 
@@ -130,10 +130,7 @@ def _eval_config(ctx) -> EvalConfig:
 
 def _truth(ctx, hand_model) -> Truth:
     art = ctx.input("ground_truth")
-    track = read_hoi(art)
-    has_labels = "contacts.parquet" in art.files()
-    labels = art.table("contacts", columns=["held"])["held"] if has_labels else None
-    return Truth.build(hand_model, track, read_parts(ctx.input("gt_convex")), labels)
+    return Truth.build(hand_model, read_hoi(art), read_parts(ctx.input("gt_convex")), read_held_labels(art))
 
 
 def _rows(rows: dict[str, dict[str, float]]) -> dict[str, object]:

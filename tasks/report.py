@@ -18,6 +18,7 @@ from c2dex_flow.hand.trajectory import pose_hand
 from c2dex_flow.io.executed import read_executed
 from c2dex_flow.io.hoi import read_hoi
 from c2dex_flow.io.robot_traj import read_robot_traj
+from c2dex_flow.metrics.execution import EXECUTION_COLUMNS
 from c2dex_flow.report.curves import (
     Curve,
     ErrorCurves,
@@ -44,8 +45,7 @@ def _executed(ctx):
         if art is not None:
             out[label] = read_executed(art)
             t = art.table("metrics")
-            metrics[label] = {k: float(t[k][0]) for k in ("ate_pos_m", "ate_rot_rad", "success_relaxed",
-                                                          "success_strict")}
+            metrics[label] = {k: float(t[k][0]) for k in EXECUTION_COLUMNS}
     return out, metrics
 
 

@@ -15,7 +15,7 @@ from c2dex_flow.hand import load_track_hand
 from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
 from c2dex_flow.io.hoi import read_hoi
 from c2dex_flow.io.robot_traj import read_robot_traj, write_robot_traj
-from c2dex_flow.metrics.retarget import gt_finger_contacts, retarget_metrics
+from c2dex_flow.metrics.retarget import gt_finger_contacts, human_metrics, retarget_metrics
 from c2dex_flow.report.tables import latex_tabular, markdown_table, method_means
 from c2dex_flow.retarget import InitConfig, SolveConfig, hoi_inputs, retarget_init, retarget_solve
 from c2dex_flow.retarget.baselines import (
@@ -156,29 +156,48 @@ def gt_retarget_eval(ctx):
     return _evaluate(ctx, "gt_retarget_solve")
 
 
-def _evaluate(ctx, solve_input: str) -> dict:
+def human_retarget_eval(ctx):
+    """Table III's calibration row `human`: the true human hand itself scored by the same
+    metrics, its own vertices as the contact geometry (E_prec ≈ 0, E_align ≈ 0 by construction:
+    what a perfect transfer scores)."""
+    gt, human, vertices, mask, point, model = _truth_contacts(ctx)
+    with torch_threads(1):
+        fingers = vertex_fingers(human.weights.numpy())
+        m = human_metrics(vertices, fingers, model, gt.object.poses, mask, point)
+    return {"table": {"method": ["human"], "generator": [generator(ctx.source)],
+                      **{k: np.array([float(v)]) for k, v in vars(m).items()}}}
+
+
+def _truth_contacts(ctx):
+    """(true track, human hand model, true vertices (T, V, 3), finger contacts mask (T, 5) and
+    points (T, 5, 3), the true object model)."""
     from c2dex_flow.geometry import ObjectModel
 
     gt = read_hoi(ctx.input("ground_truth"))
     labels = ctx.input("ground_truth").table("contacts")
-    traj = read_robot_traj(ctx.input(solve_input))
     human = _human(ctx, gt)
     with torch_threads(1):
-        hand = load_robot_hand(traj.hand, side=traj.side)
         out = pose_hand(human, gt.hand.pose, gt.hand.betas, gt.hand.rot, gt.hand.transl)
-        mask, point, normal = gt_finger_contacts(
-            np.asarray(labels["contact"], bool), out.vertices.numpy().astype(np.float64),
-            out.normals.numpy().astype(np.float64), vertex_fingers(human.weights.numpy()))
-        model = ObjectModel.from_trimesh(gt.object.mesh, name=gt.object.name)
-        m = retarget_metrics(hand, traj, model, gt.object.poses, mask, point, normal)
+    vertices = out.vertices.numpy().astype(np.float64)
+    mask, point = gt_finger_contacts(np.asarray(labels["contact"], bool), vertices,
+                                     vertex_fingers(human.weights.numpy()))
+    return gt, human, vertices, mask, point, ObjectModel.from_trimesh(gt.object.mesh, name=gt.object.name)
+
+
+def _evaluate(ctx, solve_input: str) -> dict:
+    gt, _, _, mask, point, model = _truth_contacts(ctx)
+    traj = read_robot_traj(ctx.input(solve_input))
+    with torch_threads(1):
+        hand = load_robot_hand(traj.hand, side=traj.side)
+        m = retarget_metrics(hand, traj, model, gt.object.poses, mask, point)
     return {"table": {"method": [traj.method], "generator": [generator(ctx.source)],
                       **{k: np.array([float(v)]) for k, v in vars(m).items()}}}
 
 
 def table_retarget(ctx):
-    """Table III: methods retargeted from the ground-truth HOI (`gt_retarget_eval`), means over
-    sequences → table_retarget.{csv,md,tex}."""
-    _method_table(ctx, "gt_retarget_eval", "table_retarget", "ground-truth HOI")
+    """Table III: methods retargeted from the ground-truth HOI (`gt_retarget_eval`), then the
+    true human hand (`human`, the floor), means over sequences → table_retarget.{csv,md,tex}."""
+    _method_table(ctx, "gt_retarget_eval", "table_retarget", "ground-truth HOI", human=True)
 
 
 def retarget_table(ctx):
@@ -186,16 +205,24 @@ def retarget_table(ctx):
     _method_table(ctx, "retarget_eval", "table_retarget_solved", "reconstructed (solved) HOI")
 
 
-def _method_table(ctx, eval_input: str, stem: str, source: str) -> None:
+def _method_table(ctx, eval_input: str, stem: str, source: str, human: bool = False) -> None:
     per_seq, seqs, generators = collect(ctx.input(eval_input), lambda v, t: row_name(t["method"][0], v),
                                         TABLE_COLUMNS)
-    rows = method_means(per_seq, TABLE_COLUMNS, order=METHOD_ORDER)
+    if human:   # one artifact per sequence, shared by the variants (its key reads none of theirs)
+        first = sorted(ctx.input("human_retarget_eval"))[0].split("/", 1)[0]
+        per_seq.update(collect(ctx.input("human_retarget_eval"), lambda v, _: "human" if v == first else None,
+                               TABLE_COLUMNS)[0])
+    rows = method_means(per_seq, TABLE_COLUMNS, order=(*METHOD_ORDER, "human"))
     caption = (f"Retargeting to the robot hand '{ctx.params['retarget.hand']}' from the {source} of "
                f"dataset '{ctx.dataset}' "
                f"({len(seqs)} sequences, generator {', '.join(sorted(generators))}; "
                f"{ctx.params['tables.profile']} profile: retargeting "
                f"{ctx.params['retarget.solve.iterations']} iterations); means over sequences, "
-               "n = sequences averaged.")
+               "n = sequences averaged. E_align: the angle between the object normals at the finger's "
+               "contact and at the true contact.")
+    if human:
+        caption += (" human: the true human hand itself, its own vertices as the contact geometry "
+                    "(what a perfect transfer scores).")
     header = ["method", "n_seq", *TABLE_COLUMNS]
     ctx.out.write_csv(f"{stem}.csv", header, rows)
     ctx.out.path(f"{stem}.md").write_text(markdown_table(HEADER_MD, rows, caption))

@@ -5,6 +5,12 @@ residual PPO refinement, and the end-to-end success table. Thin: `c2dex_flow.sim
 Both stages start the object at its true initial pose (the ground truth's first frame) and
 are judged against the true object trajectory; the refinement's reward follows the
 *reconstructed* object trajectory (`hoi_solve`), never the truth.
+
+Calibration rows (`calibration`, over the `full` variant only): `static`, the object never
+moved (its true first pose held, scored by the same functions; no simulator), and `oracle`,
+the ground-truth HOI through the same C2Dex retargeting (`gt_retarget_solve`, Table III's)
+and the same replay and refinement, following the true object: the ceiling of retargeting
+plus physics under perfect perception.
 """
 
 import logging
@@ -15,9 +21,18 @@ from c2dex_tasks.provenance import generator
 
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.io.executed import write_executed
-from c2dex_flow.io.hoi import read_hoi
+from c2dex_flow.io.hoi import read_held_labels, read_hoi
 from c2dex_flow.io.robot_traj import read_robot_traj
-from c2dex_flow.metrics.execution import execution_metrics
+from c2dex_flow.metrics.contact import held_frames
+from c2dex_flow.metrics.execution import (
+    CALIBRATION,
+    EXECUTION_COLUMNS,
+    MANIPULATION_COLUMNS,
+    SUCCESS_COLUMNS,
+    execution_metrics,
+    manipulation_metrics,
+    static_trajectory,
+)
 from c2dex_flow.robot import load_robot_hand
 from c2dex_flow.runtime import torch_threads
 from c2dex_flow.sim.alignment import initial_registration, register_poses
@@ -28,23 +43,30 @@ from c2dex_flow.sim.rl_env import EnvConfig
 from c2dex_flow.sim.scene import SceneConfig, build_scene
 
 log = logging.getLogger("c2dex_flow.tasks.sim")
-METRICS = ("ate_pos_m", "ate_rot_rad", "success_relaxed", "success_strict")
 
 
-def _setup(ctx):
-    """The robot trajectory registered to the simulator's world, the truth, the scene, and the
-    reconstructed object trajectory (registered alike) the refinement follows."""
-    traj = read_robot_traj(ctx.input("retarget_solve"))
-    gt = read_hoi(ctx.input("ground_truth"))
+def _truth(ctx):
+    """(true HOI track, its held frames (T,)); the scene and the lift need its gravity."""
+    art = ctx.input("ground_truth")
+    gt = read_hoi(art)
     if gt.gravity is None:
         raise ValueError(f"{ctx.seq}: the ground truth has no gravity direction; the scene needs one")
-    hoi = read_hoi(ctx.input("hoi_solve"))
+    return gt, held_frames(gt.object.poses, read_held_labels(art))
+
+
+def _setup(ctx, oracle: bool = False):
+    """The robot trajectory registered to the simulator's world, the truth, the scene, and the
+    reconstructed object trajectory (registered alike) the refinement follows. `oracle`: the
+    ground-truth HOI's retargeting, following the true object (nothing to register)."""
+    traj = read_robot_traj(ctx.input("gt_retarget_solve" if oracle else "retarget_solve"))
+    gt, held = _truth(ctx)
+    hoi = gt if oracle else read_hoi(ctx.input("hoi_solve"))
     parts = read_parts(ctx.input("gt_convex"))
     hand = load_robot_hand(traj.hand, side=traj.side)
     model, index = build_scene(hand, parts, gt.object.poses[0], gt.gravity,
                                SceneConfig(**ctx.params["sim.scene"]))
     follow = hoi.object.poses.copy()
-    if ctx.params["sim.register"]:
+    if not oracle and ctx.params["sim.register"]:
         reg = initial_registration(hoi.object.poses[0], gt.object.poses[0])
         traj.wrist_rot, traj.wrist_transl = register_poses(reg, traj.wrist_rot, traj.wrist_transl)
         follow = reg @ follow
@@ -57,27 +79,63 @@ def _setup(ctx):
             ctrl, gripping = grip_targets(hand, traj, index.ctrl_joints,
                                           ObjectModel.from_trimesh(hoi.object.mesh), follow, grip)
         ctx.out.info["grip_frames"] = int(gripping.sum())
-    return traj, gt, model, index, follow, ctrl
+    return traj, (gt, held), model, index, follow, ctrl
 
 
-def _finish(ctx, ex, gt, stage: str, method: str) -> None:
-    m = execution_metrics(ex.obj_rot, ex.obj_transl, gt.object.poses[:, :3, :3], gt.object.poses[:, :3, 3],
-                          ex.valid)
+def judge(rot, transl, truth, valid: bool = True, force=None, n_contacts=None) -> dict[str, float]:
+    """Every execution metric (`EXECUTION_COLUMNS`) of an object trajectory (T, 3, 3), (T, 3) against
+    `truth` = (true HOI track, held frames)."""
+    gt, held = truth
+    R, t = gt.object.poses[:, :3, :3], gt.object.poses[:, :3, 3]
+    m = execution_metrics(rot, transl, R, t, valid)
+    manip = manipulation_metrics(rot, transl, R, t, gt.gravity, held, force, n_contacts)
+    return {**{k: float(getattr(m, k)) for k in SUCCESS_COLUMNS},
+            **{k: float(getattr(manip, k)) for k in MANIPULATION_COLUMNS},
+            "peak_rise_m": manip.peak_rise_m, "true_peak_rise_m": manip.true_peak_rise_m}
+
+
+def _write_metrics(ctx, rows: dict[str, dict[str, float]], method: str) -> None:
+    """The `metrics` table: one row per stage."""
+    stages = list(rows)
+    ctx.out.write_table("metrics", {"stage": stages, "method": [method] * len(stages),
+                                    "generator": [generator(ctx.source)] * len(stages),
+                                    **{k: np.array([rows[s][k] for s in stages]) for k in EXECUTION_COLUMNS}})
+
+
+def _finish(ctx, ex, truth, stage: str, method: str) -> None:
+    values = judge(ex.obj_rot, ex.obj_transl, truth, ex.valid, ex.force, ex.n_contacts)
     write_executed(ctx.out, ex)
-    ctx.out.write_table("metrics", {"stage": [stage], "method": [method],
-                                    "generator": [generator(ctx.source)],
-                                    **{k: np.array([float(getattr(m, k))]) for k in METRICS}})
-    ctx.out.info.update({"stage": stage, **ex.summary(), **{k: float(getattr(m, k)) for k in METRICS}})
+    _write_metrics(ctx, {stage: values}, method)
+    ctx.out.info.update({"stage": stage, **ex.summary(), **values})
+
+
+def _replay(ctx, oracle: bool) -> None:
+    traj, truth, model, index, _, ctrl = _setup(ctx, oracle)
+    sim = BatchSim(model, index, traj.fps, n=1)
+    ref = make_reference(traj, index, truth[0].object.poses, ctrl=ctrl)
+    with torch_threads(1):
+        ex = rollout(sim, ref, None, EnvConfig(num_envs=1, threads=1))
+    _finish(ctx, ex, truth, "replay", "oracle" if oracle else traj.method)
 
 
 def replay(ctx):
     """Open-loop execution of the robot trajectory."""
-    traj, gt, model, index, _, ctrl = _setup(ctx)
-    sim = BatchSim(model, index, traj.fps, n=1)
-    ref = make_reference(traj, index, gt.object.poses, ctrl=ctrl)
-    with torch_threads(1):
-        ex = rollout(sim, ref, None, EnvConfig(num_envs=1, threads=1))
-    _finish(ctx, ex, gt, "replay", traj.method)
+    _replay(ctx, oracle=False)
+
+
+def oracle_replay(ctx):
+    """Open-loop execution of the ground-truth HOI's C2Dex retargeting (calibration: `oracle`)."""
+    _replay(ctx, oracle=True)
+
+
+def static_exec(ctx):
+    """The null execution (calibration: `static`): the object at its true first pose throughout,
+    scored by the same metrics for both stages."""
+    gt, held = _truth(ctx)
+    rot, transl = static_trajectory(gt.object.poses[:, :3, :3], gt.object.poses[:, :3, 3])
+    values = judge(rot, transl, (gt, held))
+    _write_metrics(ctx, {"replay": values, "rl": values}, "static")
+    ctx.out.info.update(values)
 
 
 def _curve_png(path, curve) -> None:
@@ -95,11 +153,11 @@ def _curve_png(path, curve) -> None:
     plt.close(fig)
 
 
-def rl_refine(ctx):
-    """Residual PPO on top of the robot trajectory, then the deterministic rollout."""
+def _refine(ctx, oracle: bool) -> None:
     import torch
 
-    traj, gt, model, index, follow, ctrl = _setup(ctx)
+    traj, truth, model, index, follow, ctrl = _setup(ctx, oracle)
+    gt = truth[0]
     env_cfg = EnvConfig(**ctx.params["sim.env"])
     ppo = PPOConfig(**{**ctx.params["sim.ppo"], "hidden": tuple(ctx.params["sim.ppo.hidden"])})
     ref = make_reference(traj, index, follow, start=gt.object.poses[0], ctrl=ctrl)
@@ -119,32 +177,72 @@ def rl_refine(ctx):
     _curve_png(ctx.out.path("curve.png"), result.curve)
     ctx.out.info.update({"curve": [round(float(v), 4) for v in result.curve], "train_s": result.seconds,
                          "env_steps": result.env_steps})
-    _finish(ctx, ex, gt, "rl", traj.method)
+    _finish(ctx, ex, truth, "rl", "oracle" if oracle else traj.method)
+
+
+def rl_refine(ctx):
+    """Residual PPO on top of the robot trajectory, then the deterministic rollout."""
+    _refine(ctx, oracle=False)
+
+
+def oracle_rl_refine(ctx):
+    """The same refinement of the ground-truth HOI's retargeting (calibration: `oracle`)."""
+    _refine(ctx, oracle=True)
+
+
+def _metric_rows(artifacts: dict) -> list[list]:
+    """rl_success.csv rows [seq, method, stage, *EXECUTION_COLUMNS] of `variant/seq`-labelled executions.
+    `method` is the trajectory's method, with the variant appended when a variant other than
+    `full` shares it (e.g. `c2dex/wo_lap`); a row shared by variants (`static`) appears once."""
+    rows, seen = [], set()
+    for label, art in sorted(artifacts.items()):
+        variant, seq = label.split("/", 1) if "/" in label else ("full", label)
+        t = art.table("metrics")
+        for i, stage in enumerate(t["stage"]):
+            method = str(t["method"][i])
+            if variant not in ("full", method) and method not in CALIBRATION:
+                method = f"{method}/{variant}"
+            if (seq, method, stage) in seen:
+                continue
+            seen.add((seq, method, stage))
+            rows.append([seq, method, str(stage), *(float(t[k][i]) for k in EXECUTION_COLUMNS)])
+    return rows
+
+
+def calibration(ctx):
+    """The calibration rows of every sequence (`static`, `oracle`; both stages), in one table
+    the end-to-end tables and rl_success.csv read."""
+    rows = []
+    for name in ("static_exec", "oracle_replay", "oracle_rl_refine"):
+        rows += _metric_rows(ctx.input(name))
+    gens = {label.split("/", 1)[1]: str(art.table("metrics")["generator"][0])
+            for label, art in ctx.input("static_exec").items()}
+    ctx.out.write_table("calibration", {
+        "seq": [r[0] for r in rows], "method": [r[1] for r in rows], "stage": [r[2] for r in rows],
+        "generator": [gens.get(r[0], "unknown") for r in rows],
+        **{k: np.array([r[3 + j] for r in rows], np.float64) for j, k in enumerate(EXECUTION_COLUMNS)}})
 
 
 def rl_eval(ctx):
-    """rl_success.csv: one row per (sequence, method, stage). `method` is the trajectory's
-    retargeting method, with the variant appended when a variant other than `full` shares it
-    (e.g. `c2dex/wo_lap`), so rows of one run never collide."""
-    rows = []
-    for name in ("replay", "rl_refine"):
-        for label, art in sorted(ctx.input(name).items()):
-            variant, seq = label.split("/", 1) if "/" in label else ("full", label)
-            t = art.table("metrics")
-            method = str(t["method"][0])
-            if variant not in ("full", method):
-                method = f"{method}/{variant}"
-            rows.append([seq, method, t["stage"][0], float(t["ate_pos_m"][0]),
-                         float(t["ate_rot_rad"][0]), int(bool(t["success_relaxed"][0])),
-                         int(bool(t["success_strict"][0]))])
+    """rl_success.csv: one row per (sequence, method, stage), the calibration rows (`static`,
+    `oracle`) among them. `method` as `_metric_rows` names it."""
+    rows = _metric_rows(ctx.input("replay")) + _metric_rows(ctx.input("rl_refine"))
+    cal = ctx.input("calibration").table("calibration")
+    rows += [[str(cal["seq"][i]), str(cal["method"][i]), str(cal["stage"][i]),
+              *(float(cal[k][i]) for k in EXECUTION_COLUMNS)] for i in range(len(cal["seq"]))]
     rows.sort(key=lambda r: (r[0], r[1], r[2] != "replay"))
-    ctx.out.write_csv("rl_success.csv", ["seq", "method", "stage", "ate_pos_m", "ate_rot_rad",
-                                         "success_relaxed", "success_strict"], rows)
+    counts = {3 + EXECUTION_COLUMNS.index(k)
+              for k in ("success_relaxed", "success_strict", "lifted", "contact_frames")}   # integers
+    ctx.out.write_csv("rl_success.csv", ["seq", "method", "stage", *EXECUTION_COLUMNS],
+                      [[int(v) if i in counts and v == v else v for i, v in enumerate(r)] for r in rows])
     for stage in ("replay", "rl"):
-        sel = [r for r in rows if r[2] == stage]
-        if sel:
-            log.info("%s: relaxed success %d/%d, strict %d/%d", stage, sum(r[5] for r in sel), len(sel),
-                     sum(r[6] for r in sel), len(sel))
+        for method in sorted({r[1] for r in rows if r[2] == stage}):
+            sel = [r for r in rows if r[2] == stage and r[1] == method]
+            lifted = [r[3 + EXECUTION_COLUMNS.index("lifted")] for r in sel]
+            log.info("%s %s: relaxed success %d/%d, strict %d/%d, lifted %d/%d", stage, method,
+                     sum(r[5] for r in sel), len(sel), sum(r[6] for r in sel), len(sel),
+                     sum(v == 1 for v in lifted), sum(v == v for v in lifted))
 
 
-__all__ = ["replay", "rl_eval", "rl_refine"]
+__all__ = ["calibration", "judge", "oracle_replay", "oracle_rl_refine", "replay", "rl_eval", "rl_refine",
+           "static_exec"]

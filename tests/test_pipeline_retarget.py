@@ -84,8 +84,11 @@ def test_table_iii_from_the_ground_truth(project):
     out = project.root / "results" / "synth"
     rows = list(csv.DictReader((out / "table_retarget.csv").open()))
     assert list(rows[0]) == ["method", "n_seq", "e_prec_mm", "e_align_deg", "d_pen_max_mm"]
-    assert [r["method"] for r in rows] == ["c2dex", "dexpilot", "anyteleop", "geort"]
+    assert [r["method"] for r in rows] == ["c2dex", "dexpilot", "anyteleop", "geort", "human"]
     assert all(r["n_seq"] == "1" and float(r["d_pen_max_mm"]) >= 0 for r in rows)
+    human = rows[-1]   # the true hand, by the same functions: the floor
+    assert float(human["e_prec_mm"]) < 2.0 and float(human["e_align_deg"]) < 10.0
+    assert all(float(human["e_align_deg"]) < float(r["e_align_deg"]) for r in rows[:-1])
     caption = "(1 sequences, generator synthhoi-v2; full profile: retargeting "
     assert caption in (out / "table_retarget.md").read_text()
     assert (out / "table_retarget.tex").read_text().rstrip().endswith(r"\end{tabular}")

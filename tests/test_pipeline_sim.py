@@ -17,7 +17,8 @@ SHORT = ["--set", "hoi.iterations=20", "--set", "retarget.solve.iterations=30",
          "--set", "retarget.init.iterations=20", "--set", "retarget.init.coarse_iterations=20",
          "--set", "sim.ppo.iterations=2", "--set", "sim.ppo.steps_per_env=8",
          "--set", "sim.env.num_envs=4", "--set", "sim.ppo.mini_batches=2"]
-COLUMNS = ["seq", "method", "stage", "ate_pos_m", "ate_rot_rad", "success_relaxed", "success_strict"]
+COLUMNS = ["seq", "method", "stage", "ate_pos_m", "ate_rot_rad", "success_relaxed", "success_strict",
+           "lifted", "carried_pct", "contact_frames", "peak_force_n", "pre_grasp_shift_cm"]
 
 
 @pytest.mark.slow
@@ -32,9 +33,15 @@ def test_rl_eval_writes_the_success_table(tmp_path):
         reader = csv.DictReader(f)
         rows = list(reader)
         assert reader.fieldnames == COLUMNS
-    assert [r["stage"] for r in rows] == ["replay", "rl"] and {r["method"] for r in rows} == {"c2dex"}
+    assert [(r["method"], r["stage"]) for r in rows] == [(m, s) for m in ("c2dex", "oracle", "static")
+                                                         for s in ("replay", "rl")]
     for r in rows:
         assert r["success_relaxed"] in ("0", "1") and r["success_strict"] in ("0", "1")
+        assert r["lifted"] in ("0", "1", "nan") and 0.0 <= float(r["carried_pct"]) <= 100.0
+    static = [r for r in rows if r["method"] == "static"]
+    assert static[0]["contact_frames"] == "0" and float(static[0]["peak_force_n"]) == 0.0
+    assert {k: v for k, v in static[0].items() if k != "stage"} == {k: v for k, v in static[1].items()
+                                                                     if k != "stage"}
     assert (tmp_path / "results/synth/figures").glob("*_rl_curve.png")
     first = table.read_text()
     for task in ("rl_refine", "rl_eval"):   # computed again from scratch: the same bytes

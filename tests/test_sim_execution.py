@@ -8,7 +8,7 @@ import pytest
 import torch
 from sim_scenes import FPS, cube, palm_carry
 
-from c2dex_flow.metrics.execution import execution_metrics
+from c2dex_flow.metrics.execution import execution_metrics, manipulation_metrics, static_trajectory
 from c2dex_flow.robot import load_robot_hand
 from c2dex_flow.sim.batch import BatchSim, make_reference
 from c2dex_flow.sim.ppo import PPOConfig, rollout, train_residual
@@ -31,6 +31,12 @@ def _metrics(ex, obj):
     return execution_metrics(ex.obj_rot, ex.obj_transl, obj[:, :3, :3], obj[:, :3, 3], ex.valid)
 
 
+def _manipulation(ex, obj, g):
+    held = np.arange(len(obj)) >= 10   # palm_carry's lift starts at frame 10
+    return manipulation_metrics(ex.obj_rot, ex.obj_transl, obj[:, :3, :3], obj[:, :3, 3], g, held, ex.force,
+                                ex.n_contacts)
+
+
 def test_scene_has_the_parts(hand):
     traj, obj, g = palm_carry(hand)
     model, index = build_scene(hand, cube(), obj[0], g, SceneConfig(density=500.0, table=False))
@@ -51,6 +57,12 @@ def test_replay_carries_the_object_along(hand):
     assert rise == pytest.approx(0.10, abs=0.01)
     m = _metrics(ex, obj)
     assert m.ate_pos_m < 0.02 and m.success_relaxed
+    manip = _manipulation(ex, obj, g)
+    assert manip.lifted == 1.0 and manip.carried_pct > 99.0
+    assert manip.peak_rise_m == pytest.approx(0.10, abs=0.01)
+    assert manip.true_peak_rise_m == pytest.approx(0.10)
+    assert manip.contact_frames >= 0.9 * len(obj) and manip.peak_force_n > 0.5 * 9.81 * 500.0 * 0.03 ** 3
+    assert manip.pre_grasp_shift_cm < 1.0   # the cube settles on the palm by millimetres
 
 
 def test_a_hand_that_never_closes_leaves_it_on_the_table(hand):
@@ -61,6 +73,15 @@ def test_a_hand_that_never_closes_leaves_it_on_the_table(hand):
     assert np.linalg.norm(ex.obj_transl[-1] - ex.obj_transl[0]) < 0.003
     m = _metrics(ex, obj)
     assert m.valid and m.ate_pos_m > 0.10 and not m.success_relaxed and not m.success_strict
+    manip = _manipulation(ex, obj, g)
+    assert manip.contact_frames == 0 and manip.peak_force_n == 0.0
+    # it scores what doing nothing does: the static row (carried only while the truth is < 3 cm up)
+    R, t = obj[:, :3, :3], obj[:, :3, 3]
+    static = execution_metrics(*static_trajectory(R, t), R, t)
+    static_manip = manipulation_metrics(*static_trajectory(R, t), R, t, g, np.arange(len(obj)) >= 10)
+    assert m.ate_pos_m == pytest.approx(static.ate_pos_m, abs=0.003)
+    assert manip.lifted == 0.0 and manip.carried_pct == pytest.approx(static_manip.carried_pct, abs=2.0)
+    assert static_manip.carried_pct < 20.0
 
 
 def test_metrics_on_hand_made_trajectories():

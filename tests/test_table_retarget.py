@@ -36,6 +36,14 @@ def known_eval(ctx):
                       "e_align_deg": np.array([i + (0.0 if lap else 100.0)]),
                       "d_pen_max_mm": np.array([pen]),
                       "contact_recall": np.array([1.0]), "contact_precision": np.array([1.0])}}
+
+
+def known_human(ctx):
+    """The true hand of sequence i: E_prec 0.1 i, E_align 0.5, D_pen^max 1 (one per sequence,
+    whatever the variant)."""
+    i = int(ctx.source.files["value"].read_text())
+    return {"table": {"method": ["human"], "generator": ["fixture-v1"], "e_prec_mm": np.array([0.1 * i]),
+                      "e_align_deg": np.array([0.5]), "d_pen_max_mm": np.array([1.0])}}
 '''
 
 
@@ -58,8 +66,9 @@ def _pipeline(root: Path) -> dict:
                                  "params": ["retarget.method", "retarget.solve.use_lap"]},
             "retarget_eval": {"fn": "tasks/known.py:known_eval", "inputs": ["source"],
                               "params": ["retarget.method", "retarget.solve.use_lap"]},
+            "human_retarget_eval": {"fn": "tasks/known.py:known_human", "inputs": ["source"]},
             "table_retarget": {"fn": "tasks/retarget.py:table_retarget", "scope": "report",
-                               "inputs": ["gt_retarget_eval"], "params": BUDGET,
+                               "inputs": ["gt_retarget_eval", "human_retarget_eval"], "params": BUDGET,
                                "export": {f"table_retarget.{x}": f"results/{{dataset}}/table_retarget.{x}"
                                           for x in ("csv", "md", "tex")}},
             "retarget_table": {"fn": "tasks/retarget.py:retarget_table", "scope": "report",
@@ -90,7 +99,9 @@ def test_table_retarget_runs_its_own_variants_with_known_means(project):
     out = project.root / "results" / "fixture"
     rows = _rows(out / "table_retarget.csv")
     assert list(rows[0]) == ["method", "n_seq", "e_prec_mm", "e_align_deg", "d_pen_max_mm"]
-    assert [r["method"] for r in rows] == ["c2dex", "dexpilot", "anyteleop", "geort"]
+    assert [r["method"] for r in rows] == ["c2dex", "dexpilot", "anyteleop", "geort", "human"]
+    human = rows.pop()
+    assert human["n_seq"] == "3" and float(human["e_prec_mm"]) == pytest.approx(0.1)   # once per sequence
     for r in rows:
         m = METHOD_INDEX[r["method"]]
         assert r["n_seq"] == "3"
@@ -101,6 +112,7 @@ def test_table_retarget_runs_its_own_variants_with_known_means(project):
     assert ("dataset 'fixture' (3 sequences, generator fixture-v1; quick profile: retargeting 5 "
             "iterations)") in md
     assert "| geort | 3 | 41.00 | 1.00 | 1.00 |" in md
+    assert "| human | 3 | 0.10 | 0.50 | 1.00 |" in md and "human: the true human hand itself" in md
     tex = (out / "table_retarget.tex").read_text()
     assert tex.splitlines()[1] == r"\begin{tabular}{lrrrr}" and tex.rstrip().endswith(r"\end{tabular}")
     assert r"dexpilot & 3 & 21.00 & 1.00 & 2.00 \\" in tex
@@ -109,7 +121,7 @@ def test_table_retarget_runs_its_own_variants_with_known_means(project):
 def test_ablation_variants_get_their_own_rows(project):
     project.c2dex("run", "table-retarget", "--variant", "full", "--variant", "wo_lap", "-j", "1")
     rows = {r["method"]: r for r in _rows(project.root / "results" / "fixture" / "table_retarget.csv")}
-    assert set(rows) == {"c2dex", "c2dex_wo_lap"}
+    assert set(rows) == {"c2dex", "c2dex_wo_lap", "human"}
     assert float(rows["c2dex_wo_lap"]["e_align_deg"]) == pytest.approx(101.0)
 
 

@@ -228,8 +228,8 @@ class Session:
                                  for v in node.variants for s in seqs}
                 elif up.scope in ("aggregate", "global"):
                     out[name] = {v: Node(name, node.dataset, None, v) for v in node.variants}
-                else:
-                    out[name] = Node(name, node.dataset, None, None, node.variants)
+                else:  # a report task with its own `variants:` keeps them when read
+                    out[name] = Node(name, node.dataset, None, None, up.variants or node.variants)
         return out
 
     # -- keys ---------------------------------------------------------------------------

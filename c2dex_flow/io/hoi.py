@@ -96,6 +96,14 @@ def write_hoi(out, track: HOITrack) -> None:
         "object": o.name, "K": c.K.tolist(), "width": c.width, "height": c.height, "n_frames": T})
 
 
+def read_held_labels(artifact) -> np.ndarray | None:
+    """(T,) the ground truth's held-frame labels (`contacts` table, SynthHOI), or None where the
+    dataset labels none (DexYCB, TACO): `metrics.contact.held_frames` then infers them."""
+    if "contacts.parquet" not in artifact.files():
+        return None
+    return np.asarray(artifact.table("contacts", columns=["held"])["held"], bool)
+
+
 def read_hoi(artifact) -> HOITrack:
     """Read a bundle from an artifact (`table`, `json`, `file`)."""
     meta: dict[str, Any] = artifact.json("hoi.json")

@@ -1,23 +1,26 @@
 """Retargeting metrics against the ground-truth human–object interaction (docs/metrics.md,
-"Retargeting"). Identical for every method: they read only the robot trajectory (joints +
-wrist pose), the robot hand's geometry, and the ground truth.
+"Retargeting"). Identical for every method: they read only the hand's contact geometry (the
+robot's collision spheres from its trajectory, or the human hand's own vertices) and the
+ground truth.
 
 A ground-truth finger contact is a (frame, finger) where any of the human finger's vertices
-is labelled in contact; its point c is the mean of those vertices, its normal n the
-normalised mean of their vertex normals (out of the skin). The robot finger is the set of
-collision spheres on the links that carry that finger's keypoints; fingers the robot lacks
-(a four-finger hand's little finger) are left out and counted in `missing`.
+is labelled in contact; its point c is the mean of those vertices. The robot finger is the set
+of collision spheres on the links that carry that finger's keypoints (the human hand's finger:
+its vertices, spheres of radius 0); fingers the robot lacks (a four-finger hand's little
+finger) are left out and counted in `missing`. n(x) is the true object's outward surface
+normal at the surface point nearest x (the SDF's gradient, ∇φ(x)).
 
-- E_prec (mm): mean over ground-truth finger contacts of the distance from c to the robot
-  finger's surface, max(0, min_s ‖c − centre_s‖ − r_s);
-- E_align (deg): mean over the same contacts of the angle between the robot finger's surface
-  normal at its point closest to c (from the nearest sphere's centre toward c) and n: does
-  the robot finger meet the contact from the side the human finger did;
-- D_pen^max (mm): the largest penetration depth r_s − sdf(centre_s) > 0 of any robot sphere
-  into the ground-truth object over the sequence;
-- contact recall / precision: a robot finger touches when its surface is within `touch`
-  (5 mm) of the object; recall = touching among ground-truth contacts, precision =
-  ground-truth contacts among touching (frame, finger) pairs.
+- E_prec (mm): mean over ground-truth finger contacts of the distance from c to the finger's
+  surface, max(0, min_s ‖c − centre_s‖ − r_s);
+- E_align (deg): mean over the same contacts of the angle between the retargeted contact's
+  normal, n at the finger's sphere nearest c (the one E_prec measures), and the ground-truth
+  contact-surface normal n(c): does the finger meet the object on the face the human did.
+  The true hand scores ≈ 0 by construction;
+- D_pen^max (mm): the largest penetration depth r_s − φ(centre_s) > 0 of any sphere into the
+  ground-truth object over the sequence;
+- contact recall / precision: a finger touches when its surface is within `touch` (5 mm) of
+  the object; recall = touching among ground-truth contacts, precision = ground-truth
+  contacts among touching (frame, finger) pairs.
 """
 
 from __future__ import annotations
@@ -46,21 +49,18 @@ class RetargetMetrics:
     missing: int             # ground-truth contacts of fingers the robot lacks
 
 
-def gt_finger_contacts(contact: np.ndarray, vertices: np.ndarray, normals: np.ndarray,
-                       vertex_finger: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(mask (T, 5), point (T, 5, 3), normal (T, 5, 3)) of the ground-truth finger contacts
-    from per-vertex contact labels (T, V), vertices and normals (T, V, 3)."""
+def gt_finger_contacts(contact: np.ndarray, vertices: np.ndarray, vertex_finger: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """(mask (T, 5), point (T, 5, 3)) of the ground-truth finger contacts from per-vertex
+    contact labels (T, V) and vertices (T, V, 3)."""
     T = len(contact)
     onehot = np.zeros((len(vertex_finger), 5))
     has = vertex_finger >= 0
     onehot[np.flatnonzero(has), vertex_finger[has]] = 1.0
     weight = contact.astype(np.float64)[:, :, None] * onehot[None]  # (T, V, 5)
     count = weight.sum(1)                                            # (T, 5)
-    mask = count > 0
     point = np.einsum("tvf,tvk->tfk", weight, vertices) / np.maximum(count, 1)[..., None]
-    normal = np.einsum("tvf,tvk->tfk", weight, normals)
-    normal /= np.maximum(np.linalg.norm(normal, axis=-1, keepdims=True), 1e-12)
-    return mask, point.reshape(T, 5, 3), normal
+    return count > 0, point.reshape(T, 5, 3)
 
 
 def _finger_spheres(hand: RobotHand) -> list[np.ndarray]:
@@ -98,39 +98,77 @@ def sphere_penetration_depth(radii: np.ndarray, sdf: np.ndarray) -> np.ndarray:
     return np.maximum(np.asarray(radii)[None] - sdf, 0.0).max(axis=1)
 
 
-def retarget_metrics(hand: RobotHand, traj: RobotTrajectory, model: ObjectModel,
-                     object_poses: np.ndarray, gt_mask: np.ndarray, gt_point: np.ndarray,
-                     gt_normal: np.ndarray, touch: float = TOUCH) -> RetargetMetrics:
-    """The metrics of one sequence (see the module docstring); all inputs in the world frame."""
-    centres, radii, sdf = sphere_sdf(hand, traj.q, traj.wrist_rot, traj.wrist_transl, model, object_poses)
+def _object_normals(model: ObjectModel, points: np.ndarray, object_poses: np.ndarray) -> np.ndarray:
+    """(T, N, 3) ∇φ at world points (T, N, 3), in the object frame (angles between them are the
+    world's), unit length where the gradient is defined."""
+    P = torch.as_tensor(object_poses, dtype=torch.float64)
+    local = (torch.as_tensor(points, dtype=torch.float64) - P[:, None, :3, 3]) @ P[:, :3, :3]
+    x = local.float().reshape(-1, 3).requires_grad_(True)
+    (grad,) = torch.autograd.grad(model.sdf(x).sum(), x)
+    g = grad.double().numpy().reshape(np.shape(points))
+    return g / np.maximum(np.linalg.norm(g, axis=-1, keepdims=True), 1e-12)
+
+
+def contact_metrics(centres: np.ndarray, radii: np.ndarray, sdf: np.ndarray, per_finger: list[np.ndarray],
+                    model: ObjectModel, object_poses: np.ndarray, gt_mask: np.ndarray, gt_point: np.ndarray,
+                    touch: float = TOUCH) -> RetargetMetrics:
+    """The metrics (module docstring) of any hand's contact geometry: sphere centres (T, S, 3)
+    world, radii (S,), φ(centre) (T, S), the sphere indices of each of the five fingers (empty:
+    the hand lacks it), against the true object `model` at `object_poses` (T, 4, 4) and the
+    ground-truth finger contacts (mask (T, 5), points (T, 5, 3), world)."""
     pen = float(sphere_penetration_depth(radii, sdf).max()) if sdf.size else 0.0
-    per_finger = _finger_spheres(hand)
     have = np.array([len(s) > 0 for s in per_finger])
     takes = gt_mask & have[None]
     missing = int((gt_mask & ~have[None]).sum())
     dist = np.full(gt_mask.shape, np.nan)
-    angle = np.full(gt_mask.shape, np.nan)
-    gap = np.full(gt_mask.shape, np.inf)  # finger surface to object
+    nearest = np.zeros(gt_mask.shape + (3,))    # the sphere nearest each contact point
+    gap = np.full(gt_mask.shape, np.inf)        # finger surface to object
     frames = np.arange(len(centres))
     for k, idx in enumerate(per_finger):  # five fingers, vectorised over frames
         if not len(idx):
             continue
-        rel = gt_point[:, k, None] - centres[:, idx]
-        d = np.linalg.norm(rel, axis=-1) - radii[idx]
+        d = np.linalg.norm(gt_point[:, k, None] - centres[:, idx], axis=-1) - radii[idx]
         best = d.argmin(1)
         dist[:, k] = np.maximum(d[frames, best], 0.0)
-        out = rel[frames, best]
-        out /= np.maximum(np.linalg.norm(out, axis=-1, keepdims=True), 1e-12)
-        angle[:, k] = np.degrees(np.arccos(np.clip((out * gt_normal[:, k]).sum(-1), -1.0, 1.0)))
+        nearest[:, k] = centres[frames, idx[best]]
         gap[:, k] = (sdf[:, idx] - radii[idx]).min(1)
-    angles = angle[takes]
-    touching = (gap < touch) & have[None]
     n = int(takes.sum())
+    angles = np.zeros(0)
+    if n:
+        t_idx, f_idx = np.nonzero(takes)
+        both = np.stack([nearest[t_idx, f_idx], gt_point[t_idx, f_idx]], axis=1)   # (n, 2, 3)
+        normals = _object_normals(model, both, object_poses[t_idx])
+        angles = np.degrees(np.arccos(np.clip((normals[:, 0] * normals[:, 1]).sum(-1), -1.0, 1.0)))
+    touching = (gap < touch) & have[None]
     return RetargetMetrics(
         e_prec_mm=float(1e3 * dist[takes].mean()) if n else float("nan"),
-        e_align_deg=float(angles.mean()) if len(angles) else float("nan"),
+        e_align_deg=float(angles.mean()) if n else float("nan"),
         d_pen_max_mm=1e3 * pen,
         contact_recall=float((touching & takes).sum() / n) if n else float("nan"),
         contact_precision=float((touching & takes).sum() / touching.sum()) if touching.any()
         else float("nan"),
         n_contacts=n, missing=missing)
+
+
+def retarget_metrics(hand: RobotHand, traj: RobotTrajectory, model: ObjectModel,
+                     object_poses: np.ndarray, gt_mask: np.ndarray, gt_point: np.ndarray,
+                     touch: float = TOUCH) -> RetargetMetrics:
+    """The metrics of a robot trajectory (its collision spheres); all inputs in the world frame."""
+    centres, radii, sdf = sphere_sdf(hand, traj.q, traj.wrist_rot, traj.wrist_transl, model, object_poses)
+    return contact_metrics(centres, radii, sdf, _finger_spheres(hand), model, object_poses, gt_mask,
+                           gt_point, touch)
+
+
+def human_metrics(vertices: np.ndarray, vertex_finger: np.ndarray, model: ObjectModel,
+                  object_poses: np.ndarray, gt_mask: np.ndarray, gt_point: np.ndarray,
+                  touch: float = TOUCH) -> RetargetMetrics:
+    """The same metrics of a human hand (Table III's `human` row, the true hand): its own
+    vertices (T, V, 3) world as spheres of radius 0, each finger its vertices (`vertex_finger`
+    (V,), −1 for the palm)."""
+    P = np.asarray(object_poses, np.float64)
+    local = np.einsum("tvj,tjk->tvk", vertices - P[:, None, :3, 3], P[:, :3, :3])
+    with torch.no_grad():
+        sdf = model.sdf(torch.as_tensor(local.reshape(-1, 3), dtype=torch.float32)).double().numpy()
+    per_finger = [np.flatnonzero(vertex_finger == k) for k in range(5)]
+    return contact_metrics(np.asarray(vertices, np.float64), np.zeros(vertices.shape[1]),
+                           sdf.reshape(vertices.shape[:2]), per_finger, model, P, gt_mask, gt_point, touch)
