@@ -128,10 +128,13 @@ def test_index_embeds_tables_and_links_existing_files(tmp_path):
     (results / "table_retarget.md").write_text("Table III: retargeting.\n\n| method | n | E_prec |\n"
                                                "|---|---:|---:|\n| c2dex | 3 | 1.25 |\n")
     with (results / "rl_success.csv").open("w", newline="") as f:
-        csv.writer(f).writerows([["seq", "method", "stage"], ["s0", "c2dex", "rl"]])
+        csv.writer(f).writerows([["seq", "method", "stage"], ["s0", "c2dex", "rl"], ["s0", "static", "rl"]])
     index = write_index(results, "synth", [SequenceEntry("s0", "full", folder, {"ate_pos_m.rl": 0.05})])
     page = index.read_text()
     assert "<td>1.25</td>" in page and "Table III: retargeting." in page and "<td>rl</td>" in page
+    # the calibration row is set apart, the method row is not
+    assert "<tr class='calibration'><td>s0</td><td>static</td>" in page
+    assert "<tr><td>s0</td><td>c2dex</td>" in page
     assert "not made yet (make table-hoi)" in page            # a table that does not exist yet
     links = _links(page)
     assert "report/s0_full/scene.rrd" in links and "report/s0_full/overlay.webm" in links
@@ -177,6 +180,7 @@ def test_c2dex_report_writes_every_file_for_one_sequence(tmp_path):
     assert "/world/trajectory/truth" in entities and "/world/trajectory/rl" in entities
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["robot"] == "rl" and summary["frames"] == 30 and "ate_pos_m.rl" in summary
+    assert "lifted.rl" in summary and "carried_pct.replay" in summary
     page = (tmp_path / "results/synth/index.html").read_text()
     assert "<td>seq_0000</td>" in page                        # rl_success.csv, embedded
     for link in _links(page):

@@ -18,6 +18,9 @@ from pathlib import Path
 from urllib.parse import quote
 
 from c2dex_flow.io.validate import atomic_write_text
+from c2dex_flow.metrics.execution import CALIBRATION
+
+CALIBRATION_ROWS = (*CALIBRATION, "human", "truth")   # Tables I/IV, III, II
 
 log = logging.getLogger(__name__)
 
@@ -47,9 +50,18 @@ def _rel(target: Path, base: Path) -> str:
     return quote(Path(os.path.relpath(target, base)).as_posix())
 
 
+def _row_html(cells: list[str], method_column: int) -> str:
+    """A table row; a calibration row (`static`, `oracle`, `human`) set apart, so a reader sees
+    at once whether a method beats doing nothing."""
+    is_cal = len(cells) > method_column and cells[method_column].strip() in CALIBRATION_ROWS
+    tr = "<tr class='calibration'>" if is_cal else "<tr>"
+    return tr + "".join(f"<td>{html.escape(c)}</td>" for c in cells) + "</tr>"
+
+
 def _table_html(header: list[str], rows: list[list[str]]) -> str:
     head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
-    body = "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in rows)
+    method_column = header.index("method") if "method" in header else 0
+    body = "".join(_row_html(r, method_column) for r in rows)
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
 
 
@@ -103,6 +115,7 @@ def table_section(folder: Path, stem: str) -> str | None:
 STYLE = """body{font-family:sans-serif;margin:2em;max-width:1400px;color:#222}
 table{border-collapse:collapse;margin:.5em 0;font-size:13px}td,th{border:1px solid #bbb;padding:3px 7px}
 th{background:#eee}td{text-align:right}td:first-child{text-align:left}.caption{font-style:italic}
+tr.calibration td{color:#555;font-style:italic;background:#f7f7f2}
 .src,.note{color:#666;font-size:12px}.seq{border-top:1px solid #ccc;padding-top:1em;margin-top:1.5em}
 .seq img{max-width:32%;vertical-align:top;margin-right:1%}video{max-width:48%;vertical-align:top}"""
 
