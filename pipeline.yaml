@@ -58,7 +58,8 @@ params:
     # --- execution in physics (issue 10; tasks/sim.py, docs/sim.md) ---
     scene: {timestep: 0.002, iterations: 50, impratio: 10.0, density: 500.0, friction: 1.0,
             torsional: 0.005, rolling: 0.0001, table: true, table_friction: 0.5, kp: 10.0,
-            damping: 0.1, max_speed: 50.0}               # c2dex_flow/sim/scene.py SceneConfig
+            damping: 0.1, max_speed: 50.0,
+            collision: proxies}     # hand geoms = the retargeting's proxy spheres; c2dex_flow/sim/scene.py
     register: true         # carry the trajectory onto the true initial object pose (sim/alignment.py)
     grip: {enabled: false, depth: 0.02, gate: 0.02, damping: 0.0001}   # squeezing servo targets (sim/grip.py)
     select: true           # rl_refine keeps the open-loop run where it follows the reconstruction better
@@ -352,6 +353,7 @@ checks:
   hoi: {iterations: {min: 0}, lr: {above: 0}, near_band: {above: 0}, refresh_every: {min: 1}, log_every: {min: 1},
         contact_scale: {min: 0}}
   sim:
+    scene: {collision: {choices: [proxies, description]}}
     grip: {depth: {min: 0}, gate: {above: 0}, damping: {above: 0}}
     env: {num_envs: {min: 1}, threads: {min: 1}, min_steps: {min: 0}, max_episode_length: {min: 1}}
     ppo: {iterations: {min: 1}, steps_per_env: {min: 1}, mini_batches: {min: 1}, epochs: {min: 1}}

@@ -172,7 +172,7 @@ def test_sensor_readout_is_the_mj_forward_readout(hand, monkeypatch, slots):
         sim.close()
         runs[sensors] = ex, steps
     (ex, steps), (ex0, steps0) = runs[True], runs[False]
-    assert (ex.n_contacts[1:] > 0).mean() > 0.9
+    assert (ex.n_contacts[1:] > 0).mean() > 0.8   # the readout has contacts to compare
     for name in ("obj_transl", "obj_rot", "q", "force", "n_contacts", "tip_force"):
         assert np.array_equal(getattr(ex, name), getattr(ex0, name)), name
     for (obs, rew, done, _), (obs0, rew0, done0, _) in zip(steps, steps0, strict=True):

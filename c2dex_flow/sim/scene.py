@@ -24,7 +24,12 @@ Contact and solver settings (`SceneConfig`, documented in docs/sim.md):
 - finger servos kp 10 N·m/rad (Inspire, generated MJCF), joint damping 0.1, the wrist weld's
   solref time constant 0.01 s (mjcf_write's);
 - hand self-collision as the hand's MJCF declares it (the generated MJCF excludes the
-  pairs the description does not list).
+  pairs the description does not list);
+- one collision geometry (`collision="proxies"`, the default): the hand's collision geoms are
+  its proxy spheres, `RobotHand.collision_spheres`, the very geometry the retargeting's
+  penetration and contact terms and Table III's D_pen^max measure, so the simulator's signed
+  distances are the proxies' (`collision="description"`: the description's primitives,
+  which differ from the proxies by up to the sphere valleys and a box's corners, mm).
 
 Read-out sensors (`sensors=True`, no effect on the physics; `BatchSim` reads them from
 `mujoco.rollout`'s sensor output instead of a per-copy `mj_forward`): `c2dex_hand` (contact:
@@ -63,6 +68,12 @@ class SceneConfig:
     kp: float = 10.0                # finger position servos (generated MJCF only), N·m/rad
     damping: float = 0.1            # finger joint damping (generated MJCF only)
     max_speed: float = 50.0         # m/s or rad/s: a body faster than this is a diverged simulation
+    collision: str = "proxies"      # hand collision geoms: proxies (its spheres) | description
+
+    def __post_init__(self) -> None:
+        if self.collision not in ("proxies", "description"):
+            raise ValueError("sim.scene.collision must be 'proxies' or 'description', "
+                             f"got {self.collision!r}")
 
 
 def _floats(a) -> str:
@@ -107,6 +118,23 @@ def hand_mjcf(hand, cfg: SceneConfig) -> str:
     return hand.mjcf(root="mocap")
 
 
+def _proxy_geoms(root: ET.Element, hand) -> None:
+    """Replace the hand's collision geoms by its proxy spheres (link frames = body frames)."""
+    bodies = {b.get("name"): b for b in root.iter("body")}
+    for body in bodies.values():
+        for geom in body.findall("geom"):
+            if geom.get("class") == "collision" or geom.get("contype", "1") != "0":
+                body.remove(geom)
+    spheres = hand._sphere_set
+    for k, (li, centre, radius) in enumerate(zip(spheres.link_index, spheres.centres, spheres.radii,
+                                                  strict=True)):
+        link = hand.link_names[int(li)]
+        if link not in bodies:
+            raise ValueError(f"scene: the hand's MJCF has no body '{link}' for its collision sphere {k}")
+        ET.SubElement(bodies[link], "geom", {"name": f"proxy{k}", "type": "sphere", "class": "collision",
+                                             "size": f"{float(radius):.9g}", "pos": _floats(centre)})
+
+
 def _add_sensors(root: ET.Element, hand_root: str) -> None:
     """The read-out sensors (see module) for the hand whose base body is `hand_root`."""
     tip_body: dict[str, str] = {}
@@ -139,6 +167,8 @@ def scene_xml(hand, parts: list[trimesh.Trimesh], pose0: np.ndarray, gravity_dir
     if g.shape != (3,) or not np.isfinite(g).all() or np.linalg.norm(g) < 1e-9:
         raise ValueError(f"scene: gravity direction {g.tolist()} is not a finite non-zero 3-vector")
     root = ET.fromstring(hand_mjcf(hand, cfg))
+    if cfg.collision == "proxies":
+        _proxy_geoms(root, hand)
     for old in root.findall("option"):
         root.remove(old)
     gravity = _floats(GRAVITY * g / np.linalg.norm(g))
