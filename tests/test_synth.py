@@ -1,5 +1,6 @@
-"""SynthHOI (the default generator, synthhoi-v2): layout, determinism, ground-truth sanity,
-and importers reading it back. synthhoi-v1 and v2's own properties: tests/test_synth_v2.py."""
+"""SynthHOI (synthhoi-v2, pinned: these tests predate v3): layout, determinism, ground-truth
+sanity, and importers reading it back. synthhoi-v1 and v2's own properties:
+tests/test_synth_v2.py; synthhoi-v3 (the default): tests/test_synth_v3.py."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from c2dex_flow.synth.layout import SequencePaths, list_sequences, read_gt
 from c2dex_flow.synth.truth import ground_truth_in_camera
 
 CFG = SynthConfig(n=2, seed=7, difficulty="medium", min_frames=40, max_frames=60,
-                  objects=("005_tomato_soup_can", "055_baseball"))
+                  objects=("005_tomato_soup_can", "055_baseball"), generator="synthhoi-v2")
 
 
 @pytest.fixture(scope="module")
@@ -148,7 +149,7 @@ def test_cli_synth_writes_the_acceptance_layout(tmp_path):
         assert (seq / rel).exists(), rel
     n_npz = load_dynhamr(find_world_results(seq / "dynhamr")).num_frames
     assert probe_video(seq / "video.mp4").n_frames == n_npz
-    assert json.loads((seq / "gt/meta.json").read_text())["generator"] == "synthhoi-v2"  # the default
+    assert json.loads((seq / "gt/meta.json").read_text())["generator"] == "synthhoi-v3"  # the default
     bad = subprocess.run([sys.executable, "-m", "c2dex_flow.cli", "synth", "--out", str(out), "--objects",
                           "nope"], capture_output=True, text=True, timeout=120)
     assert bad.returncode == 2 and "unknown object(s) nope" in bad.stderr

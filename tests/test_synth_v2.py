@@ -27,7 +27,8 @@ from c2dex_flow.synth.noise import guessed_intrinsics, observe_object_poses_v2, 
 from c2dex_flow.synth.truth import ground_truth_in_camera
 
 OBJECTS = ("005_tomato_soup_can", "055_baseball", "004_sugar_box")
-V2 = SynthConfig(n=3, seed=7, difficulty="medium", min_frames=40, max_frames=60, objects=OBJECTS)
+V2 = SynthConfig(n=3, seed=7, difficulty="medium", min_frames=40, max_frames=60, objects=OBJECTS,
+                 generator="synthhoi-v2")  # pinned: v3 is the default now
 
 # synthhoi-v1, seq 0 of V2's settings, summarised by content (tests/content_reference.py) from
 # what the v1 generator writes. Made on 2026-12-20 (AMD EPYC) with the code of ba700c9, which
@@ -61,7 +62,7 @@ def v2_dir(tmp_path_factory, hand):
 def no_contact_dir(tmp_path_factory, hand):
     out = tmp_path_factory.mktemp("synth_nc")
     cfg = SynthConfig(n=1, seed=4, min_frames=40, max_frames=45, objects=("005_tomato_soup_can",),
-                      no_contact=True)
+                      no_contact=True, generator="synthhoi-v2")
     gen.generate_sequence(out, 0, cfg, hand)
     return out / "seq_0000"
 
@@ -119,8 +120,9 @@ def test_v1_reference_sees_small_local_changes(v1_dir, tmp_path):
 
 def test_generator_is_validated():
     with pytest.raises(ValueError, match="generator must be one of"):
-        SynthConfig(generator="synthhoi-v3")
-    assert SynthConfig().generator == "synthhoi-v2"
+        SynthConfig(generator="synthhoi-v4")
+    assert SynthConfig().generator == "synthhoi-v3"
+    assert SynthConfig(generator="synthhoi-v2").generator == "synthhoi-v2"
 
 
 def test_v2_ground_truth_is_physically_sane(v2_dir, hand):

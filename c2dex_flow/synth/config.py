@@ -1,10 +1,13 @@
 """SynthHOI settings: scene, timing, and the upstream-noise presets (easy / medium / hard).
 
-Two generator versions (docs/synthetic.md):
+Three generator versions (docs/synthetic.md):
   synthhoi-v1  the first benchmark, kept reproducible (same bytes for the same seed);
-  synthhoi-v2  the default: along-ray/lateral hand error, estimated intrinsics, a monocular
-               RGB tracker's object error with jumps, slip / finger motion / regrasps in the
-               holds, viewpoints all round the object, perception smoothing ≠ the method's.
+  synthhoi-v2  along-ray/lateral hand error, estimated intrinsics, a monocular RGB tracker's
+               object error with jumps, slip / finger motion / regrasps in the holds,
+               viewpoints all round the object, perception smoothing ≠ the method's;
+  synthhoi-v3  the default: v2's perception noise, with manipulation over most of the
+               sequence (long lifts and carries, rotations, holds, some place-and-release)
+               and grasps that hold the object in the simulation-displacement test.
 
 Every noise level and its source is listed in docs/synthetic.md; `medium` is calibrated to
 published errors of the upstream tools, `easy` halves it, `hard` multiplies it by 1.6 and
@@ -78,8 +81,8 @@ PRESETS: dict[str, NoiseLevels] = {
     "hard": NoiseLevels().scaled(1.6, outlier_prob=0.05),
 }
 
-GENERATORS = ("synthhoi-v1", "synthhoi-v2")
-DEFAULT_GENERATOR = "synthhoi-v2"
+GENERATORS = ("synthhoi-v1", "synthhoi-v2", "synthhoi-v3")
+DEFAULT_GENERATOR = "synthhoi-v3"
 
 
 @dataclass(frozen=True)
@@ -186,6 +189,48 @@ class NoContact:
 
 
 @dataclass(frozen=True)
+class MotionV3:
+    """The object's scripted motion in synthhoi-v3 (ground truth; sources in docs/synthetic.md).
+
+    Phase shares are of the sequence's frames; lengths in metres, angles in radians.
+    """
+
+    approach_share: tuple[float, float] = (0.08, 0.13)   # short reach: manipulation dominates
+    close_share: tuple[float, float] = (0.06, 0.09)
+    lift_share: tuple[float, float] = (0.12, 0.17)
+    move_share: tuple[float, float] = (0.22, 0.30)       # carry and rotate
+    hold_share: tuple[float, float] = (0.10, 0.18)       # held still (drifting) in the air
+    place_share: tuple[float, float] = (0.10, 0.14)
+    release_share: tuple[float, float] = (0.08, 0.11)
+    place_prob: float = 0.5                              # the rest end held, as DexYCB's clips do
+    lift_m: tuple[float, float] = (0.12, 0.25)           # straight up from the table
+    carry_m: tuple[float, float] = (0.12, 0.30)          # horizontal, in any direction
+    carry_dz_m: float = 0.03                             # ± height change while carrying
+    yaw_rad: tuple[float, float] = (0.5, 1.6)            # |turn about the vertical| while carrying
+    tilt_rad: tuple[float, float] = (0.0, 0.6)           # about a horizontal axis (pouring-like)
+    hold_drift_m: float = 0.02                           # largest drift while held in the air
+    hold_turn_rad: float = 0.15                          # largest extra turn while held
+    static_margin_m: float = 0.12                        # the never-moved object must err by more
+    static_margin_rad: float = 1.2                       #   (… or by more than this; margins over 0.10 / 1.0)
+    tries: int = 20                                      # draws until a plan passes its checks
+
+
+@dataclass(frozen=True)
+class StabilityV3:
+    """Grasps that hold (synthhoi-v3): soft-finger pressing and the simulation-displacement gate."""
+
+    press_depth_m: tuple[float, ...] = (0.002, 0.003, 0.004)  # pad penetration targets tried
+    max_press_rad: float = 0.4        # extra flexion per finger at most
+    max_depth_m: float = 0.0045       # exact depth any hand vertex may reach (eval counts > 5 mm)
+    sd_frames: int = 8                # held frames simulated, as pipeline.yaml eval.sd_frames
+    sd_frame_limit_m: float = 0.015   # every checked frame (free fall is 0.104 m)
+    sd_mean_limit_m: float = 0.008    # their mean
+    attempts: int = 8                 # grasps tried per object before the next object
+    convex_threshold: float = 0.05    # CoACD settings of pipeline.yaml objects.convex
+    convex_max_hulls: int = 16
+
+
+@dataclass(frozen=True)
 class SynthConfig:
     n: int = 4
     seed: int = 0
@@ -199,7 +244,7 @@ class SynthConfig:
     max_frames: int = 150
     objects: tuple[str, ...] = ()     # empty: the whole catalogue
     side: str = "right"
-    generator: str = DEFAULT_GENERATOR  # synthhoi-v1 | synthhoi-v2
+    generator: str = DEFAULT_GENERATOR  # synthhoi-v1 | synthhoi-v2 | synthhoi-v3
     no_contact: bool = False          # the hand approaches to a few cm and retreats, never touching
 
     def __post_init__(self) -> None:
@@ -219,4 +264,5 @@ class SynthConfig:
 
     @property
     def noise(self) -> NoiseLevels | NoiseLevelsV2:
+        # synthhoi-v3 keeps v2's perception noise unchanged
         return (PRESETS if self.generator == "synthhoi-v1" else PRESETS_V2)[self.difficulty]

@@ -17,14 +17,16 @@ from ..geometry import ObjectModel
 from ..geometry.camera import PinholeCamera, intrinsics_from_fov, look_at
 from ..geometry.raster import ShadedMesh, render
 from ..hand import load_human_hand
-from ..hand.trajectory import pose_hand
 from ..io.dynhamr import DynHamrResult, write_dynhamr_run
 from ..io.foundationpose import write_ob_in_cam
 from ..io.sam3d import write_sam3d
 from ..io.video import write_video
 from ..runtime import torch_threads
 from .config import HoldV2, NoContact, SynthConfig, ViewV2
-from .grasp import synthesize_grasp
+from .grasp import Grasp, synthesize_grasp
+from .hand_geometry import hand_vertices as _hand_vertices
+from .hand_geometry import penetration_fn as _penetration_fn
+from .hand_geometry import rest_wrist as _rest_wrist
 from .layout import SequencePaths, write_gt
 from .motion import Motion, script_motion, script_motion_v2, script_no_contact
 from .noise import (
@@ -40,6 +42,7 @@ from .noise import (
     to_guessed_camera,
 )
 from .objects import CATALOG, object_mesh
+from .sequence_v3 import make_truth_v3
 
 SKIN = (0.62, 0.72, 0.93)     # BGR
 TABLE = (0.50, 0.56, 0.62)
@@ -95,25 +98,6 @@ def _camera_v2(cfg: SynthConfig, target: np.ndarray, approach: np.ndarray,
         "distance_m": float(dist), "fov_x_deg": float(fov)}
 
 
-def _penetration_fn(hand, shape: torch.Tensor, mesh: trimesh.Trimesh, model: ObjectModel):
-    """depth(motion) → exact per-frame depth (m) of the hand in the object, and in the table, (T,) each."""
-
-    def depth(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
-        verts, _ = _hand_vertices(hand, shape, motion)
-        poses = motion.object_poses
-        local = np.einsum("tji,tvj->tvi", poses[:, :3, :3], verts - poses[:, None, :3, 3])
-        with torch.no_grad():
-            approx = model.sdf(torch.as_tensor(local, dtype=torch.float32)).numpy()
-        table = np.maximum(0.0, -verts[..., 2].min(axis=1))
-        obj = np.zeros(len(verts))
-        near = approx < 0.008
-        if near.any():
-            inside = trimesh.proximity.signed_distance(mesh, local[near])  # positive inside
-            np.maximum.at(obj, np.nonzero(near)[0], inside)
-        return obj, table
-    return depth
-
-
 def _clearance(hand, shape: torch.Tensor, mesh: trimesh.Trimesh, model: ObjectModel, motion: Motion) -> float:
     """Smallest exact distance (m) of any hand vertex to the object over the sequence."""
     verts, _ = _hand_vertices(hand, shape, motion)
@@ -145,12 +129,6 @@ def _no_contact_motion(cfg: SynthConfig, hand, shape, mesh, model, grasp, wrist,
     return motion, {"standoff_m": standoff, "clearance_m": clearance}
 
 
-def _rest_wrist(hand, shape: torch.Tensor) -> np.ndarray:
-    """The rest wrist j0 of a shaped hand (MANO convention: rotations act about it)."""
-    with torch.no_grad():
-        return hand(torch.zeros(1, 15, 3), shape).keypoints[0, 0].numpy().astype(np.float64)
-
-
 def _posed(mesh: trimesh.Trimesh, pose: np.ndarray) -> np.ndarray:
     return mesh.vertices @ pose[:3, :3].T + pose[:3, 3]
 
@@ -159,18 +137,15 @@ def _posed_points(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
     return points @ pose[:3, :3].T + pose[:3, 3]
 
 
-def _hand_vertices(hand, shape: torch.Tensor, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
-    out = pose_hand(hand, motion.hand_pose, shape.numpy(), motion.hand_rot, motion.hand_transl)
-    return out.vertices.numpy().astype(np.float64), out.keypoints.numpy().astype(np.float64)
-
-
-def _contacts(model: ObjectModel, verts: np.ndarray, object_poses: np.ndarray) -> dict[str, np.ndarray]:
-    """Signed distances of every hand vertex to the object, the contact mask, canonical points."""
+def _contacts(model: ObjectModel, verts: np.ndarray, object_poses: np.ndarray,
+              inside: bool = False) -> dict[str, np.ndarray]:
+    """Signed distances of every hand vertex to the object, the contact mask (|φ| ≤ 3 mm, or
+    φ ≤ 3 mm with `inside`), canonical points."""
     R, t = object_poses[:, :3, :3], object_poses[:, :3, 3]
     local = np.einsum("tji,tvj->tvi", R, verts - t[:, None])  # world → object frame
     with torch.no_grad():
         dist = model.sdf(torch.as_tensor(local, dtype=torch.float32)).numpy()
-    contact = np.abs(dist) <= CONTACT_DISTANCE
+    contact = (dist if inside else np.abs(dist)) <= CONTACT_DISTANCE
     frames, vertex = np.nonzero(contact)
     points = np.zeros((len(frames), 3))
     if len(frames):
@@ -191,6 +166,54 @@ def _render_video(cam: PinholeCamera, hand_verts: np.ndarray, faces: np.ndarray,
     return np.stack(frames)
 
 
+def _camera_v3(cfg: SynthConfig, motion: Motion, hand_verts: np.ndarray, approach: np.ndarray,
+               rng: np.random.Generator) -> tuple[PinholeCamera, dict]:
+    """synthhoi-v3: v2's viewpoint draw aimed at the middle of the object's path, moved back
+    along its ray (×1.1 steps) until the object's and the wrist's path stay in the picture
+    (5 % margin): the object now travels 25–60 cm."""
+    centres = motion.object_poses[:, :3, 3]
+    target = 0.5 * (centres.min(axis=0) + centres.max(axis=0)) + np.array([0, 0, 0.04])
+    cam, view = _camera_v2(cfg, target, approach, rng)
+    points = np.concatenate([centres, hand_verts[:, 0]])
+    size = np.array([cfg.width, cfg.height])
+    eye, scale = cam.center, 1.0
+    for _ in range(12):
+        uv, z = cam.project(points)
+        if (z > 0.1).all() and (uv >= 0.05 * size).all() and (uv <= 0.95 * size).all():
+            break
+        scale *= 1.1
+        cam = PinholeCamera(cam.K, look_at(target + (eye - target) * scale, target), cam.width, cam.height)
+    view["distance_m"] = float(np.linalg.norm(cam.center - target))
+    view["pulled_back"] = scale
+    return cam, view
+
+
+def _first_grasp(hand, shape: torch.Tensor, obj_name: str, objects: tuple[str, ...], rng: np.random.Generator,
+                 name: str) -> tuple[str, trimesh.Trimesh, ObjectModel, Grasp]:
+    """v1/v2: the first grasp that passes the checks, trying the objects of the list in turn."""
+    mesh = object_mesh(obj_name)
+    model = ObjectModel.from_trimesh(mesh, name=obj_name)
+    with torch_threads(1):  # bit-for-bit determinism of the grasp optimisation
+        for _ in range(len(objects)):
+            try:
+                return obj_name, mesh, model, synthesize_grasp(hand, shape, obj_name, model, rng)
+            except RuntimeError:  # no acceptable grasp: take the next object of the list
+                obj_name = objects[(objects.index(obj_name) + 1) % len(objects)]
+                mesh = object_mesh(obj_name)
+                model = ObjectModel.from_trimesh(mesh, name=obj_name)
+    raise RuntimeError(f"{name}: no object of {', '.join(objects)} could be grasped")
+
+
+def _scene(cfg: SynthConfig, rng: np.random.Generator) -> tuple[int, np.ndarray]:
+    """The sequence length and the object's rest pose on the table (yaw, ±5 cm)."""
+    n_frames = int(rng.integers(cfg.min_frames, cfg.max_frames + 1))
+    yaw = rng.uniform(-np.pi, np.pi)
+    rest = np.eye(4)
+    rest[:3, :3] = Rotation.from_rotvec([0, 0, yaw]).as_matrix()
+    rest[:2, 3] = rng.uniform(-0.05, 0.05, size=2)
+    return n_frames, rest
+
+
 def generate_sequence(out_dir: Path, index: int, cfg: SynthConfig, hand=None) -> SequenceSummary:
     """Write sequence `index` of the set to out_dir/seq_<index>, atomically."""
     rng = np.random.default_rng([cfg.seed, index])
@@ -200,45 +223,41 @@ def generate_sequence(out_dir: Path, index: int, cfg: SynthConfig, hand=None) ->
     hand = hand or load_human_hand("anny", side=cfg.side)
     shape = torch.as_tensor(rng.normal(scale=0.5, size=10), dtype=torch.float32) * torch.tensor(
         [1, 1, 1, 1, 0, 0, 0, 0, 0, 0], dtype=torch.float32)  # hand size/finger length/thickness/spacing
-    mesh = object_mesh(obj_name)
-    model = ObjectModel.from_trimesh(mesh, name=obj_name)
-    with torch_threads(1):  # bit-for-bit determinism of the grasp optimisation
-        for _ in range(len(objects)):
-            try:
-                grasp = synthesize_grasp(hand, shape, obj_name, model, rng)
-                break
-            except RuntimeError:  # no acceptable grasp: take the next object of the list
-                obj_name = objects[(objects.index(obj_name) + 1) % len(objects)]
-                mesh = object_mesh(obj_name)
-                model = ObjectModel.from_trimesh(mesh, name=obj_name)
-        else:
-            raise RuntimeError(f"{name}: no object of {', '.join(objects)} could be grasped")
-    wrist = _rest_wrist(hand, shape)
-    n_frames = int(rng.integers(cfg.min_frames, cfg.max_frames + 1))
-    yaw = rng.uniform(-np.pi, np.pi)
-    rest = np.eye(4)
-    rest[:3, :3] = Rotation.from_rotvec([0, 0, yaw]).as_matrix()
-    rest[:2, 3] = rng.uniform(-0.05, 0.05, size=2)
     v1 = cfg.generator == "synthhoi-v1"
+    v3 = cfg.generator == "synthhoi-v3" and not cfg.no_contact  # v3's no-contact sequence is v2's
     extra: dict = {}
+    if v3:
+        wrist = _rest_wrist(hand, shape)
+        n_frames, rest = _scene(cfg, rng)
+        truth = make_truth_v3(hand, shape, obj_name, objects, wrist, rest, n_frames, cfg.fps, HOLD_V2, rng)
+        obj_name, mesh, model = truth.obj_name, truth.mesh, truth.model
+        grasp, motion = truth.grasp, truth.motion
+        extra.update(truth.extra)
+    else:
+        obj_name, mesh, model, grasp = _first_grasp(hand, shape, obj_name, objects, rng, name)
+        wrist = _rest_wrist(hand, shape)
+        n_frames, rest = _scene(cfg, rng)
     if cfg.no_contact:
         motion, extra["no_contact_motion"] = _no_contact_motion(cfg, hand, shape, mesh, model, grasp, wrist,
                                                                 rest, n_frames, rng)
     elif v1:
         motion = script_motion(grasp, wrist, rest, n_frames, cfg.fps, rng)
-    else:
+    elif not v3:
         motion, extra["hold"] = script_motion_v2(grasp, wrist, rest, n_frames, cfg.fps, rng,
                                                  CATALOG[obj_name].kind, mesh.bounds, HOLD_V2,
                                                  _penetration_fn(hand, shape, mesh, model))
     approach_world = rest[:3, :3] @ grasp.approach
     target = rest[:3, 3] + np.array([0, 0, 0.08])
+    hand_verts, keypoints = _hand_vertices(hand, shape, motion)
     if v1:
         cam = _camera(cfg, target, approach_world, rng)
+    elif v3:
+        cam, extra["view"] = _camera_v3(cfg, motion, hand_verts, approach_world, rng)
     else:
         cam, extra["view"] = _camera_v2(cfg, target, approach_world, rng)
-    hand_verts, keypoints = _hand_vertices(hand, shape, motion)
     faces = hand.faces.numpy() if torch.is_tensor(hand.faces) else np.asarray(hand.faces)
-    contacts = _contacts(model, hand_verts, motion.object_poses)
+    # v3 presses into the surface: a vertex inside counts as touching (metrics.contact.in_contact)
+    contacts = _contacts(model, hand_verts, motion.object_poses, inside=v3)
 
     tmp = out_dir / f".{name}.tmp{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)

@@ -248,8 +248,12 @@ def _hold_offsets(plan: HoldPlan, h0: int, h1: int, scale: float,
 
 def script_motion_v2(grasp: Grasp, wrist: np.ndarray, rest: np.ndarray, n_frames: int, fps: float,
                      rng: np.random.Generator, kind: str, extents, hold,
-                     depth_fn) -> tuple[Motion, dict]:
+                     depth_fn, script=script_motion, accept=None) -> tuple[Motion, dict]:
     """v1's scripted motion plus slip, finger motion and a possible regrasp within the hold.
+
+    `script`: the rigid motion (v1's `script_motion`; synthhoi-v3 passes its own with the same
+    arguments). `accept(motion, plan)`: an extra test a candidate must pass (v3: the grasp
+    still holds in simulation); None accepts every candidate within the depth limits.
 
     `depth_fn(motion)` gives the exact per-frame depth (m) of the hand in the object and in the
     table, (T,) each. The open hand before closing and after release is a pre-shape between
@@ -262,7 +266,7 @@ def script_motion_v2(grasp: Grasp, wrist: np.ndarray, rest: np.ndarray, n_frames
     for openness in (1.0, 0.7, 0.5, 0.3, 0.15, 0.0):
         rng.bit_generator.state = state  # the same draws for every pre-shape
         open_pose = grasp.pose + (flat - grasp.pose) * openness
-        base = script_motion(grasp, wrist, rest, n_frames, fps, rng, open_pose=open_pose)
+        base = script(grasp, wrist, rest, n_frames, fps, rng, open_pose=open_pose)
         obj0, table0 = depth_fn(base)
         if max(obj0.max(), table0.max()) <= hold.max_penetration:
             break
@@ -283,7 +287,8 @@ def script_motion_v2(grasp: Grasp, wrist: np.ndarray, rest: np.ndarray, n_frames
         for scale in (1.0, 0.7, 0.5, 0.35, 0.2, 0.1, 0.0):
             motion = _apply_hold(base, trial, scale, h0, h1, rel_rot0, rel_t0, wrist)
             obj, table = depth_fn(motion)
-            if (obj <= lim_obj + 1e-6).all() and (table <= lim_table + 1e-6).all():
+            if (obj <= lim_obj + 1e-6).all() and (table <= lim_table + 1e-6).all() and (
+                    accept is None or accept(motion, trial)):
                 chosen = (motion, trial, scale, float(obj.max()))
                 break
         if chosen is not None:

@@ -1,0 +1,131 @@
+"""The ground truth of one synthhoi-v3 sequence: object path, a grasp that holds, the motion.
+
+Order: the object's path (`motion_v3.plan_object_motion`), then grasps until one, pressed
+into the surface (`stability.press`), holds the object at the planned held poses; then the
+hand's motion with v2's within-hold slip / finger motion / regrasp, accepted only where the
+true hand still holds the object at the held frames the evaluation simulates. A grasp that
+fails is replaced by a new one (a new placement); after `StabilityV3.attempts` the next
+object of the list is used, as v1/v2 do for grasps that fail their checks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import trimesh
+
+from ..geometry import ObjectModel
+from ..runtime import torch_threads
+from .config import HoldV2, MotionV3, StabilityV3
+from .grasp import Grasp, synthesize_grasp
+from .hand_geometry import hand_vertices, penetration_fn
+from .motion import Motion, script_motion_v2
+from .motion_v3 import ObjectPlan, hand_motion, plan_object_motion
+from .objects import CATALOG, object_mesh
+from .stability import HoldJudge, holding_grasp, true_convex_parts
+
+MOTION_V3 = MotionV3()
+STABILITY_V3 = StabilityV3()
+REPLAN_EVERY = 3   # failed grasps after which the object path is drawn again
+HOLD_ROOM = 0.0005  # m
+
+
+@dataclass
+class TruthV3:
+    obj_name: str
+    mesh: trimesh.Trimesh
+    model: ObjectModel
+    grasp: Grasp
+    motion: Motion
+    extra: dict          # meta.json additions: "hold", "motion", "stability"
+
+
+def _relative_depth(depth_fn, offset: float):
+    """v2's depth gate for a pressed grasp: object depth counted beyond `offset` (so that the
+    gate's 1.8 mm becomes "the pressed grasp's depth + HOLD_ROOM"), table depth as it is."""
+
+    def depth(motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+        obj, table = depth_fn(motion)
+        return np.maximum(0.0, obj - offset), table
+    return depth
+
+
+def _motion(hand, shape, mesh, model, grasp: Grasp, plan: ObjectPlan, wrist, fps, rng, hold: HoldV2,
+            judge: HoldJudge) -> tuple[Motion, dict, np.ndarray, np.ndarray] | None:
+    """The hand's motion with v2's hold perturbations, gated by depth and by the SD test;
+    (motion, hold info, SD frames, SDs) or None if even the rigid hold lets go."""
+    record: dict = {}
+
+    def accept(motion: Motion, trial) -> bool:
+        verts, _ = hand_vertices(hand, shape, motion)
+        extra = () if trial.regrasp_window is None else (sum(trial.regrasp_window) // 2,)
+        frames = judge.frames(motion.held, extra)
+        sds = judge.motion(verts, motion.object_poses, frames)
+        record.update(motion=motion, frames=frames, sds=sds)
+        return judge.holds(sds)
+
+    def script(grasp, wrist, rest, n_frames, fps, rng, open_pose):
+        return hand_motion(plan, grasp, wrist, fps, rng, open_pose)
+
+    depth_fn = penetration_fn(hand, shape, mesh, model)
+    # the hold may press up to HOLD_ROOM deeper than the pressed grasp (v2's finger motion closes too)
+    offset = max(0.0, grasp.max_penetration + HOLD_ROOM - hold.max_penetration)
+    motion, info = script_motion_v2(grasp, wrist, plan.object_poses[0], len(plan.held), fps, rng,
+                                    CATALOG[model.name].kind, mesh.bounds, hold,
+                                    _relative_depth(depth_fn, offset), script=script, accept=accept)
+    if record.get("motion") is not motion and not accept(motion, _RIGID):
+        return None  # v2 fell back to the rigid hold without testing it, and it lets go
+    if not judge.holds(record["sds"]):
+        return None
+    info["max_penetration_m"] = float(depth_fn(motion)[0].max())  # the true depth, not the gate's
+    return motion, info, record["frames"], record["sds"]
+
+
+@dataclass(frozen=True)
+class _Rigid:
+    """Stands for v2's HoldPlan of the rigid fallback (no regrasp) in `accept`."""
+
+    regrasp_window: tuple[int, int] | None = None
+
+
+_RIGID = _Rigid()
+
+
+def make_truth_v3(hand, shape: torch.Tensor, obj_name: str, objects: tuple[str, ...], wrist: np.ndarray,
+                  rest: np.ndarray, n_frames: int, fps: float, hold: HoldV2,
+                  rng: np.random.Generator) -> TruthV3:
+    """Object, holding grasp and motion of one v3 sequence (raises RuntimeError if no object
+    of `objects` gets a grasp that holds)."""
+    cfg = STABILITY_V3
+    for _ in range(len(objects)):
+        mesh = object_mesh(obj_name)
+        model = ObjectModel.from_trimesh(mesh, name=obj_name)
+        judge = HoldJudge(hand, shape, true_convex_parts(mesh, cfg), cfg)
+        plan = plan_object_motion(rest, n_frames, fps, MOTION_V3, rng, mesh.vertices)
+        for attempt in range(1, cfg.attempts + 1):
+            if attempt > 1 and (attempt - 1) % REPLAN_EVERY == 0:
+                plan = plan_object_motion(rest, n_frames, fps, MOTION_V3, rng, mesh.vertices)
+            try:
+                with torch_threads(1):  # bit-for-bit determinism of the grasp optimisation
+                    grasp = synthesize_grasp(hand, shape, obj_name, model, rng)
+            except RuntimeError:  # no touching grasp of this object at all
+                break
+            probe = plan.object_poses[judge.frames(plan.held)]
+            held = holding_grasp(hand, shape, mesh, grasp, judge, probe)
+            if held is None:
+                continue
+            pressed, _, press_depth = held
+            out = _motion(hand, shape, mesh, model, pressed, plan, wrist, fps, rng, hold, judge)
+            if out is None:
+                continue
+            motion, info, frames, sds = out
+            stability = {"sd_m": sds, "sd_frames": frames, "sd_mean_m": float(np.mean(sds)),
+                         "sd_max_m": float(np.max(sds)), "press_depth_m": press_depth, "attempts": attempt,
+                         "frame": "world (table), gravity -z", "sd_frame_limit_m": cfg.sd_frame_limit_m,
+                         "sd_mean_limit_m": cfg.sd_mean_limit_m}
+            return TruthV3(obj_name, mesh, model, pressed, motion,
+                           {"hold": info, "motion": plan.info, "stability": stability})
+        obj_name = objects[(objects.index(obj_name) + 1) % len(objects)]
+    raise RuntimeError(f"no object of {', '.join(objects)} got a grasp that holds it")
