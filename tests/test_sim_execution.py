@@ -178,3 +178,30 @@ def test_sensor_readout_is_the_mj_forward_readout(hand, monkeypatch, slots):
     for (obs, rew, done, _), (obs0, rew0, done0, _) in zip(steps, steps0, strict=True):
         assert torch.equal(obs["policy"], obs0["policy"])
         assert torch.equal(rew, rew0) and torch.equal(done, done0)
+
+
+@pytest.mark.parametrize("stepper", ["rollout", "threads"])
+def test_tip_force_is_read_from_the_link_that_carries_the_tip(hand, stepper):
+    """The Inspire's tip sites sit on fixed frames without geometry; the index tip's force is
+    that of the link carrying it (a cube resting on the index tip: about its weight there, 0 on
+    the other tips), by the sensor read-out and by mj_forward alike."""
+    traj, obj, g = palm_carry(hand, T=30)   # the wrist rests until frame 10
+    model, index = build_scene(hand, cube(), obj[0], g, SceneConfig(table=False), sensors=True)
+    assert [model.body(b).name for b in index.tip_bodies] == [
+        "thumb_distal", "index_intermediate", "middle_intermediate", "ring_intermediate",
+        "pinky_intermediate"]
+    q = torch.as_tensor(traj.q_full[:1, [traj.full_joint_names.index(n) for n in hand.joint_names]])
+    spheres = hand.collision_spheres(q)
+    link = hand.link_names.index("index_intermediate")
+    on = np.flatnonzero(hand._sph_link.numpy() == link)
+    s = on[np.argmax(spheres.centres[0, on, 2].numpy())]             # the link's outermost sphere
+    centre, r = spheres.centres[0, s].numpy(), float(spheres.radii[s])
+    box = np.tile(np.eye(4), (30, 1, 1))
+    box[:, :3, 3] = centre + [0.0, 0.0, r + 0.015 - 0.002]           # 2 mm into the sphere
+    model, index = build_scene(hand, cube(), box[0], np.array([0.0, 0.0, -1.0]), SceneConfig(table=False))
+    sim = BatchSim(model, index, FPS, stepper=stepper)
+    ref = make_reference(traj, index, box)
+    sim.reset([0], ref, [0])
+    sim.step(ref.ctrl[1][None], ref.wrist_rot[1][None], ref.wrist_transl[1][None])
+    assert sim.tip_force[0, 1] > 0.5 * index.mass * 9.81 and sim.force[0] >= sim.tip_force[0, 1] - 1e-9
+    assert (sim.tip_force[0, [0, 2, 3, 4]] == 0).all()

@@ -120,7 +120,7 @@ class _Sensors:
 
         hand = find("c2dex_hand")
         tip_sites = [int(s) for s in index.tip_sites]
-        tip_bodies = [int(model.site_bodyid[s]) for s in tip_sites if s >= 0]
+        tip_bodies = [int(b) for b in index.tip_bodies if b >= 0]
         if hand < 0 or len(set(tip_bodies)) != len(tip_bodies):
             return
         in_hand = np.zeros(model.nbody, bool)       # the sensor's subtree = the index's hand geoms?
@@ -208,9 +208,9 @@ class BatchSim:
         self._is_obj = np.zeros(model.ngeom, bool)
         self._is_obj[index.object_geoms] = True
         self._tip_of_body = np.full(model.nbody, -1)
-        for f, s in enumerate(index.tip_sites):
-            if s >= 0:
-                self._tip_of_body[model.site_bodyid[s]] = f
+        for f, b in enumerate(index.tip_bodies):
+            if b >= 0:
+                self._tip_of_body[b] = f
         self._jnt_qpos = {model.joint(n_).name: int(model.joint(n_).qposadr[0]) for n_ in range(model.njnt)}
         self._ctrl_qpos = np.array([self._jnt_qpos[j] for j in index.ctrl_joints], int)
 

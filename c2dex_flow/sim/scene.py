@@ -135,14 +135,24 @@ def _proxy_geoms(root: ET.Element, hand) -> None:
                                              "size": f"{float(radius):.9g}", "pos": _floats(centre)})
 
 
+def _collides(body: ET.Element) -> bool:
+    return any(g.get("class") == "collision" or g.get("contype", "1") != "0" for g in body.findall("geom"))
+
+
 def _add_sensors(root: ET.Element, hand_root: str) -> None:
-    """The read-out sensors (see module) for the hand whose base body is `hand_root`."""
+    """The read-out sensors (see module) for the hand whose base body is `hand_root`. A
+    fingertip's contact sensor watches the body that carries its keypoint site, or, where that
+    body has no collision geometry (a URDF's fixed tip frame), its nearest ancestor that has."""
+    parent = {child: body for body in root.iter("body") for child in body.findall("body")}
     tip_body: dict[str, str] = {}
     for body in root.iter("body"):
         for site in body.findall("site"):
             for f in FINGERS:
                 if site.get("name") == f"kp_{f}_tip" and body.get("name"):
-                    tip_body[f] = body.get("name")
+                    carrier = body
+                    while not _collides(carrier) and carrier in parent:
+                        carrier = parent[carrier]
+                    tip_body[f] = carrier.get("name")
     sensor = root.find("sensor")
     if sensor is None:
         sensor = ET.SubElement(root, "sensor")
@@ -214,6 +224,7 @@ class SceneIndex:
     object_geoms: np.ndarray        # geom ids of the object
     hand_geoms: np.ndarray          # geom ids of the hand
     tip_sites: np.ndarray           # site ids of the 5 fingertip keypoints (−1 where absent)
+    tip_bodies: np.ndarray          # body carrying each fingertip's collision geometry (−1: absent)
     mass: float                     # the object's mass, kg
 
     @classmethod
@@ -234,15 +245,21 @@ class SceneIndex:
         geom_body = model.geom_bodyid
         hand_bodies = {i for i in range(model.nbody) if i != obj_body and i != 0
                        and model.body_mocapid[i] < 0}
-        tips = []
+        hand_geoms = np.array([g for g in range(model.ngeom) if geom_body[g] in hand_bodies], int)
+        colliding = {int(geom_body[g]) for g in hand_geoms
+                     if model.geom_contype[g] or model.geom_conaffinity[g]}
+        tips, tip_bodies = [], []
         for f in FINGERS:
             sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"kp_{f}_tip")
             tips.append(sid)
+            b = int(model.site_bodyid[sid]) if sid >= 0 else -1
+            while b > 0 and b not in colliding:   # a fixed tip frame: the link that carries it
+                b = int(model.body_parentid[b])
+            tip_bodies.append(b if b > 0 else -1)
         return cls(ctrl, int(base_j.qposadr[0]), int(base_j.dofadr[0]), int(obj_j.qposadr[0]),
                    int(obj_j.dofadr[0]), obj_body, int(model.body(root).id),
-                   np.flatnonzero(geom_body == obj_body),
-                   np.array([g for g in range(model.ngeom) if geom_body[g] in hand_bodies], int),
-                   np.array(tips, int), float(model.body_subtreemass[obj_body]))
+                   np.flatnonzero(geom_body == obj_body), hand_geoms,
+                   np.array(tips, int), np.array(tip_bodies, int), float(model.body_subtreemass[obj_body]))
 
 
 def build_scene(hand, parts: list[trimesh.Trimesh], pose0: np.ndarray, gravity_dir: np.ndarray,
