@@ -61,7 +61,8 @@ params:
             damping: 0.1, max_speed: 50.0,
             collision: proxies}     # hand geoms = the retargeting's proxy spheres; c2dex_flow/sim/scene.py
     register: true         # carry the trajectory onto the true initial object pose (sim/alignment.py)
-    grip: {enabled: false, depth: 0.02, gate: 0.02, damping: 0.0001}   # squeezing servo targets (sim/grip.py)
+    grip: {enabled: false, mode: force, depth: 0.02, gate: 0.02, damping: 0.0001, margin: 1.5,
+           finger_force: 10.0, thumb_force: 15.0}   # servo targets that grip (sim/grip.py)
     select: true           # rl_refine keeps the open-loop run where it follows the reconstruction better
     env: {num_envs: 16, threads: 2, pos_scale: 0.02, rot_scale: 0.2, finger_scale: 0.15,
           rsi_fraction: 0.9, term_pos: 0.06, term_rot: 1.0, min_steps: 8, max_episode_length: 400,
@@ -354,7 +355,8 @@ checks:
         contact_scale: {min: 0}}
   sim:
     scene: {collision: {choices: [proxies, description]}}
-    grip: {depth: {min: 0}, gate: {above: 0}, damping: {above: 0}}
+    grip: {depth: {min: 0}, gate: {above: 0}, damping: {above: 0}, mode: {choices: [force, depth]},
+           margin: {above: 0}, finger_force: {above: 0}, thumb_force: {above: 0}}
     env: {num_envs: {min: 1}, threads: {min: 1}, min_steps: {min: 0}, max_episode_length: {min: 1}}
     ppo: {iterations: {min: 1}, steps_per_env: {min: 1}, mini_batches: {min: 1}, epochs: {min: 1}}
   report: {contact_radius: {above: 0}}

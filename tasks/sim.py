@@ -37,7 +37,7 @@ from c2dex_flow.robot import load_robot_hand
 from c2dex_flow.runtime import torch_threads
 from c2dex_flow.sim.alignment import initial_registration, register_poses
 from c2dex_flow.sim.batch import BatchSim, make_reference
-from c2dex_flow.sim.grip import GripConfig, grip_targets
+from c2dex_flow.sim.grip import GripConfig, Holding, acceleration, grip_targets, reconstructed_mass
 from c2dex_flow.sim.ppo import PPOConfig, rollout, select_execution, tracking_error, train_residual
 from c2dex_flow.sim.rl_env import EnvConfig
 from c2dex_flow.sim.scene import SceneConfig, build_scene
@@ -75,10 +75,16 @@ def _setup(ctx, oracle: bool = False):
     grip = GripConfig(**ctx.params["sim.grip"])
     ctrl = None
     if grip.enabled:
+        scene = SceneConfig(**ctx.params["sim.scene"])
+        # what the method knows: the reconstructed object's volume at the scene's density, its
+        # reconstructed motion, the scene's friction and servo stiffness
+        hold = Holding(mass=reconstructed_mass(hoi.object.mesh, scene.density),
+                       accel=acceleration(follow[:, :3, 3], traj.fps), friction=scene.friction, kp=scene.kp)
         with torch_threads(1):
             ctrl, gripping = grip_targets(hand, traj, index.ctrl_joints,
-                                          ObjectModel.from_trimesh(hoi.object.mesh), follow, grip)
+                                          ObjectModel.from_trimesh(hoi.object.mesh), follow, grip, hold)
         ctx.out.info["grip_frames"] = int(gripping.sum())
+        ctx.out.info["grip_mass_kg"] = round(hold.mass, 4)
     return traj, (gt, held), model, index, follow, ctrl
 
 

@@ -12,7 +12,15 @@ from scipy.spatial.transform import Rotation
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.robot import load_robot_hand
 from c2dex_flow.sim.alignment import initial_registration, register_poses
-from c2dex_flow.sim.grip import GripConfig, pad_contact, squeeze_targets
+from c2dex_flow.sim.grip import (
+    GripConfig,
+    Holding,
+    acceleration,
+    holding_forces,
+    pad_contact,
+    reconstructed_mass,
+    squeeze_targets,
+)
 
 RADIUS = 0.02
 
@@ -55,7 +63,7 @@ def test_pad_contact_measures_distance_and_inward_direction(setup):
 
 def test_squeeze_presses_the_near_pad_in_and_keeps_the_rest(setup):
     hand, q, wr, wt, sdf, poses = setup
-    cfg = GripConfig(enabled=True, depth=0.01, gate=0.01)
+    cfg = GripConfig(enabled=True, mode="depth", depth=0.01, gate=0.01)
     contact = pad_contact(hand, q, wr, wt, sdf, poses)
     grips = contact.phi < cfg.gate
     assert grips[0].sum() == 1 and not grips[2].any()
@@ -76,8 +84,66 @@ def test_squeeze_presses_the_near_pad_in_and_keeps_the_rest(setup):
 def test_squeeze_disabled_or_a_tight_gate_changes_nothing(setup):
     hand, q, wr, wt, sdf, poses = setup
     contact = pad_contact(hand, q, wr, wt, sdf, poses)
-    np.testing.assert_array_equal(squeeze_targets(hand, q, contact, GripConfig(enabled=False)), q)
-    np.testing.assert_array_equal(squeeze_targets(hand, q, contact, GripConfig(enabled=True, gate=0.001)), q)
+    off = GripConfig(enabled=False, mode="depth")
+    np.testing.assert_array_equal(squeeze_targets(hand, q, contact, off), q)
+    tight = GripConfig(enabled=True, mode="depth", gate=0.001)
+    np.testing.assert_array_equal(squeeze_targets(hand, q, contact, tight), q)
+
+
+HOLD = Holding(mass=0.5, accel=np.array([[0.0, 0.0, 0.0], [0.0, 2.0, 0.0]]), friction=1.0, kp=10.0)
+
+
+def test_holding_force_follows_from_mass_acceleration_and_friction():
+    cfg = GripConfig(enabled=True, margin=1.5)
+    active = np.array([[True, True, True, True, True], [True, True, False, False, False],
+                       [False, True, False, False, False]])
+    f = holding_forces(active, 0, HOLD, cfg)
+    thumb = 1.5 * 0.5 * (9.81 + 2.0) / (2 * 1.0)               # 4.43 N: the thumb opposes the rest
+    np.testing.assert_allclose(f[0], [thumb] + [thumb / 4] * 4)
+    np.testing.assert_allclose(f[1], [thumb, thumb, 0, 0, 0])
+    np.testing.assert_array_equal(f[2], 0.0)                    # one pad alone holds nothing
+    slick = holding_forces(active, 0, Holding(0.5, HOLD.accel, friction=0.5, kp=10.0), cfg)
+    np.testing.assert_allclose(slick[0], 2 * f[0])               # half the friction, twice the force
+    heavy = holding_forces(active, 0, Holding(20.0, HOLD.accel, friction=1.0, kp=10.0), cfg)
+    np.testing.assert_allclose(heavy[0], [15.0, 10.0, 10.0, 10.0, 10.0])   # the Inspire's limits
+
+
+def test_force_grip_presses_active_pads_by_the_servo_offset_of_their_force(setup):
+    """Mode force: an active pad near the object is brought onto its surface, then its target
+    is pressed past it by Δq = Jᵀ(F n) / kp; an inactive pad is not; no active contact, no grip."""
+    _, q, wr, wt, sdf, poses = setup
+    hand = load_robot_hand("inspire", dtype=torch.float64)   # finite differences need float64
+    contact = pad_contact(hand, q, wr, wt, sdf, poses)
+    i, t = list(hand.fingers).index("index"), list(hand.fingers).index("thumb")
+    contact.phi[:2, t] = 0.0                                   # as if the thumb also touched
+    active = np.zeros((3, len(hand.fingers)), bool)
+    none = squeeze_targets(hand, q, contact, GripConfig(enabled=True), active, HOLD)
+    np.testing.assert_array_equal(none, q)                     # a baseline: no stable contacts
+    active[:, [i, t]] = True
+    reach = squeeze_targets(hand, q, contact, GripConfig(enabled=True, margin=1e-9), active, HOLD)
+    pressed = squeeze_targets(hand, q, contact, GripConfig(enabled=True), active, HOLD)
+    force = holding_forces(active[:1] & (contact.phi[:1] < 0.02), t, HOLD, GripConfig(enabled=True))[0]
+    eps = 1e-4
+    J = np.stack([(hand.pads(torch.as_tensor(q[:1] + eps * np.eye(q.shape[1])[j])).positions[0].numpy()
+                   - hand.pads(torch.as_tensor(q[:1])).positions[0].numpy()) / eps
+                  for j in range(q.shape[1])], axis=-1)          # (pads, 3, n)
+    fingers = [hand.pad_names.index(f) for f in hand.fingers]
+    expected = np.einsum("fkn,fk->n", J[fingers], force[:, None] * contact.inward[0]) / HOLD.kp
+    np.testing.assert_allclose(pressed[0] - reach[0], expected, atol=2e-4)
+    assert np.abs(expected).max() > 0.01                       # rad: a real press, not rounding
+
+
+def test_acceleration_and_mass_estimates():
+    t = np.linspace(0, 1, 31)[:, None] * np.zeros(3)
+    t[:, 2] = 0.5 * 3.0 * np.linspace(0, 1, 31) ** 2            # z = ½ a t², a = 3 m/s², 30 fps
+    a = acceleration(t, fps=30.0, smooth=0)
+    np.testing.assert_allclose(a[2:-2, 2], 3.0, rtol=1e-6)
+    box = trimesh.creation.box((0.1, 0.1, 0.1))
+    assert reconstructed_mass(box, 500.0) == pytest.approx(0.5)
+    open_box = trimesh.Trimesh(box.vertices, box.faces[:-2])    # not watertight: its hull
+    assert reconstructed_mass(open_box, 500.0) == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="sim.grip.mode"):
+        GripConfig(mode="squeeze")
 
 
 def test_initial_registration_carries_the_estimate_onto_the_truth():

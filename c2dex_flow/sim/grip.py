@@ -19,6 +19,23 @@ inside the object ("virtual penetration"); the servo's error then becomes the gr
 - the joint offsets Δq solve, per frame, a damped least-squares problem over the actuated
   joints, every non-gripping tip pad asked to stay where it is; the targets are clamped into
   the joint limits; the reference pose itself (what a reset starts from) is unchanged.
+
+`mode="force"` (issue 20: grip from contacts, part of the C2Dex method's output): a pad grips
+where the trajectory's own stable contacts are active (`contact_active`; the keypoint
+baselines have none, so they stay as their papers define them) and it is within `gate` of the
+surface; it is moved onto the surface as above, and its servo target is then pressed past it
+by the joint offset that makes the position servo push with the force that holds the object:
+
+    F_thumb = margin · m · (g + max_t ‖a(t)‖) / (2 μ),  F_finger = F_thumb / (n − 1),
+
+an opposed grip of n active pads (the thumb against the others; their normal forces balance,
+and friction μ on both sides carries the weight and the motion's acceleration a), each bounded
+by the actuator's force (`finger_force`, `thumb_force`: the Inspire RH56DFX specification,
+10 N and 15 N). A servo of stiffness kp at rest against the surface pushes with τ = kp·Δq, so
+Δq = Jᵀ(F n) / kp along the pad's inward direction n (J the pad's Jacobian). m is the
+*reconstructed* object's mass estimate and a the reconstructed trajectory's acceleration: no
+ground truth enters. `mode="depth"`: every near pad pressed `depth` past the surface (the
+earlier option).
 """
 
 from __future__ import annotations
@@ -33,10 +50,46 @@ import torch
 class GripConfig:
     """How the servo targets squeeze (module docstring)."""
 
-    depth: float = 0.02      # m: pad target past the surface, into the object (−∇φ)
+    depth: float = 0.02      # m: mode "depth": pad target past the surface, into the object (−∇φ)
     gate: float = 0.02       # m: a pad within this distance of the object surface grips
     damping: float = 1e-4    # m²: Levenberg damping of the per-frame least squares
-    enabled: bool = False    # off by default: it did not help on the dev set (docs/sim.md)
+    enabled: bool = False
+    mode: str = "force"      # force (from the stable contacts and the holding force) | depth
+    margin: float = 1.5      # × the force that just holds the object by friction
+    finger_force: float = 10.0   # N: Inspire RH56DFX fingertip force (vendor specification)
+    thumb_force: float = 15.0    # N: its thumb
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("force", "depth"):
+            raise ValueError(f"sim.grip.mode must be 'force' or 'depth', got {self.mode!r}")
+
+
+@dataclass(frozen=True)
+class Holding:
+    """What the force grip needs to know of the object and the contact (no ground truth)."""
+
+    mass: float              # kg: the reconstructed object's estimate
+    accel: np.ndarray        # (T, 3) m/s²: the reconstructed object trajectory's acceleration
+    friction: float          # μ of the hand–object contact
+    kp: float                # N·m/rad: the finger servos' stiffness
+    gravity: float = 9.81    # m/s² (its direction is not needed: the bound g + ‖a‖ is used)
+
+
+def holding_forces(active: np.ndarray, thumb: int | None, hold: Holding, cfg: GripConfig) -> np.ndarray:
+    """(T, F) normal force (N) each pad must push with (module docstring), 0 where not active.
+    `active` (T, F) gripping pads, `thumb` the thumb's pad column (None: no thumb, the pads
+    share the load as if opposed among themselves)."""
+    active = np.asarray(active, bool)
+    peak = float(np.linalg.norm(np.asarray(hold.accel), axis=-1).max(initial=0.0))
+    load = hold.mass * (hold.gravity + peak)
+    f_thumb = cfg.margin * load / (2.0 * hold.friction)
+    n = active.sum(axis=1, keepdims=True)
+    others = f_thumb / np.maximum(n - 1, 1)
+    force = np.where(active, np.minimum(others, cfg.finger_force), 0.0)
+    if thumb is not None:
+        force[:, thumb] = np.where(active[:, thumb], min(f_thumb, cfg.thumb_force), 0.0)
+    force[n[:, 0] < 2] = 0.0      # one pad alone holds nothing by friction
+    return force
 
 
 def _pads(hand, q: torch.Tensor, fingers: list[int]) -> torch.Tensor:
@@ -74,11 +127,18 @@ def pad_contact(hand, q: np.ndarray, wrist_rot: np.ndarray, wrist_transl: np.nda
     return PadContact(values[..., 0], inward)
 
 
-def squeeze_targets(hand, q: np.ndarray, contact: PadContact, cfg: GripConfig) -> np.ndarray:
-    """Servo targets (T, n) for actuated joints `q` (T, n): every tip pad closer to the object
-    than `cfg.gate` moved onto its surface and `cfg.depth` beyond, the other tip pads kept."""
+def squeeze_targets(hand, q: np.ndarray, contact: PadContact, cfg: GripConfig,
+                    active: np.ndarray | None = None, hold: Holding | None = None) -> np.ndarray:
+    """Servo targets (T, n) for actuated joints `q` (T, n): every gripping tip pad (closer to
+    the object than `cfg.gate`, and in mode "force" active (T, F) and pressed with the
+    `holding_forces` of `hold`) moved onto its surface and past it, the other tip pads kept."""
     q = np.asarray(q, np.float64)
     grips = contact.phi < cfg.gate
+    force_mode = cfg.mode == "force"
+    if force_mode:
+        if active is None or hold is None:
+            raise ValueError("grip mode 'force' needs the trajectory's active contacts and the holding")
+        grips &= np.asarray(active, bool)
     if not cfg.enabled or not grips.any():
         return q.copy()
     fingers = [hand.pad_names.index(f) for f in hand.fingers]
@@ -92,7 +152,8 @@ def squeeze_targets(hand, q: np.ndarray, contact: PadContact, cfg: GripConfig) -
             dq[:, j] = eps
             cols.append((_pads(hand, qt + dq, fingers) - p0) / eps)
     J = torch.stack(cols, dim=-1).numpy()                     # (T, F, 3, n)
-    push = np.maximum(contact.phi, 0.0) + cfg.depth           # m, along the inward direction
+    # m along the inward direction: onto the surface, and in mode "depth" `depth` past it
+    push = np.maximum(contact.phi, 0.0) + (0.0 if force_mode else cfg.depth)
     target = np.where(grips[..., None], push[..., None] * contact.inward, 0.0)   # (T, F, 3)
     T, F = grips.shape
     A = J.reshape(T, F * 3, -1)
@@ -100,15 +161,45 @@ def squeeze_targets(hand, q: np.ndarray, contact: PadContact, cfg: GripConfig) -
     AtA = np.einsum("tki,tkj->tij", A, A) + cfg.damping * np.eye(A.shape[-1])
     Atb = np.einsum("tki,tk->ti", A, b)
     dq = np.linalg.solve(AtA, Atb[..., None])[..., 0]
+    if force_mode:   # the servo offset that pushes each pad with its force: Δq = Jᵀ (F n) / kp
+        thumb = hand.fingers.index("thumb") if "thumb" in hand.fingers else None
+        force = holding_forces(grips, thumb, hold, cfg)
+        dq += np.einsum("tfkn,tfk->tn", J, force[..., None] * contact.inward) / hold.kp
     dq[~grips.any(axis=1)] = 0.0
     lim = hand.limits.numpy()
     return np.clip(q + dq, lim[:, 0], lim[:, 1])
 
 
-def grip_targets(hand, traj, ctrl_joints: list[str], obj, obj_poses: np.ndarray, cfg: GripConfig
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def acceleration(transl: np.ndarray, fps: float, smooth: float = 2.0) -> np.ndarray:
+    """(T, 3) m/s²: the second difference of a position track (T, 3) after Gaussian smoothing
+    (σ `smooth` frames: a tracker's jitter differentiated twice would dominate otherwise)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    x = np.asarray(transl, np.float64)
+    if smooth:
+        x = gaussian_filter1d(x, smooth, axis=0, mode="nearest")
+    return np.gradient(np.gradient(x, axis=0), axis=0) * fps ** 2
+
+
+def reconstructed_mass(mesh, density: float) -> float:
+    """kg: a mesh's volume (its convex hull's where it is not watertight) at `density` kg/m³."""
+    volume = abs(float(mesh.volume)) if mesh.is_watertight else float(mesh.convex_hull.volume)
+    return density * volume
+
+
+def pad_activity(hand, traj) -> np.ndarray:
+    """(T, F) the trajectory's active stable contacts per robot tip pad (`hand.fingers` order)."""
+    from c2dex_flow.robot.keypoints import FINGERS
+
+    active = np.asarray(traj.contact_active, bool)
+    return np.stack([active[:, FINGERS.index(f)] for f in hand.fingers], axis=1)
+
+
+def grip_targets(hand, traj, ctrl_joints: list[str], obj, obj_poses: np.ndarray, cfg: GripConfig,
+                 hold: Holding | None = None) -> tuple[np.ndarray, np.ndarray]:
     """(servo targets (T, nu) in `ctrl_joints` order, (T,) whether any pad grips) for a
-    RobotTrajectory `traj` against the object model `obj` (an `ObjectModel`) at `obj_poses`."""
+    RobotTrajectory `traj` against the object model `obj` (an `ObjectModel`) at `obj_poses`;
+    mode "force" needs `hold`."""
     cols = [traj.full_joint_names.index(n) for n in hand.joint_names]
     q = traj.q_full[:, cols]
 
@@ -116,9 +207,14 @@ def grip_targets(hand, traj, ctrl_joints: list[str], obj, obj_poses: np.ndarray,
         return obj.sdf(torch.as_tensor(points, dtype=torch.float64)).numpy()
 
     contact = pad_contact(hand, q, traj.wrist_rot, traj.wrist_transl, sdf, obj_poses)
-    targets = squeeze_targets(hand, q, contact, cfg)
+    active = pad_activity(hand, traj) if cfg.mode == "force" else None
+    targets = squeeze_targets(hand, q, contact, cfg, active, hold)
     order = [hand.joint_names.index(n) for n in ctrl_joints]
-    return targets[:, order], (contact.phi < cfg.gate).any(axis=1) & cfg.enabled
+    grips = contact.phi < cfg.gate
+    if active is not None:
+        grips &= active
+    return targets[:, order], grips.any(axis=1) & cfg.enabled
 
 
-__all__ = ["GripConfig", "PadContact", "grip_targets", "pad_contact", "squeeze_targets"]
+__all__ = ["GripConfig", "Holding", "PadContact", "acceleration", "grip_targets", "holding_forces",
+           "pad_activity", "pad_contact", "reconstructed_mass", "squeeze_targets"]
