@@ -160,3 +160,11 @@ def test_initial_registration_carries_the_estimate_onto_the_truth():
     bad[0, 3] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         initial_registration(bad, true)
+
+
+def test_a_grip_rises_over_its_ramp_frames():
+    from c2dex_flow.sim.grip import onset_ramp
+
+    g = np.array([0, 1, 1, 1, 1, 0, 1, 1], bool)
+    np.testing.assert_allclose(onset_ramp(g, 3), [0, 1 / 3, 2 / 3, 1, 1, 0, 1 / 3, 2 / 3])
+    np.testing.assert_array_equal(onset_ramp(g, 1), g.astype(float))   # the default: at once

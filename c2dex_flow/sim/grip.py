@@ -58,6 +58,7 @@ class GripConfig:
     margin: float = 1.5      # × the force that just holds the object by friction
     finger_force: float = 10.0   # N: Inspire RH56DFX fingertip force (vendor specification)
     thumb_force: float = 15.0    # N: its thumb
+    ramp_frames: int = 1         # frames over which a grip's press rises from 0 (1: at once)
 
     def __post_init__(self) -> None:
         if self.mode not in ("force", "depth"):
@@ -165,9 +166,20 @@ def squeeze_targets(hand, q: np.ndarray, contact: PadContact, cfg: GripConfig,
         thumb = hand.fingers.index("thumb") if "thumb" in hand.fingers else None
         force = holding_forces(grips, thumb, hold, cfg)
         dq += np.einsum("tfkn,tfk->tn", J, force[..., None] * contact.inward) / hold.kp
-    dq[~grips.any(axis=1)] = 0.0
+    dq *= onset_ramp(grips.any(axis=1), cfg.ramp_frames)[:, None]
     lim = hand.limits.numpy()
     return np.clip(q + dq, lim[:, 0], lim[:, 1])
+
+
+def onset_ramp(gripping: np.ndarray, frames: int) -> np.ndarray:
+    """(T,) 0 where nothing grips, rising linearly over the first `frames` frames of each run of
+    gripping frames to 1: a grip that starts as a step knocks the object before it holds it."""
+    out = np.zeros(len(gripping))
+    run = 0
+    for t, g in enumerate(np.asarray(gripping, bool)):
+        run = run + 1 if g else 0
+        out[t] = min(1.0, run / max(frames, 1)) if g else 0.0
+    return out
 
 
 def acceleration(transl: np.ndarray, fps: float, smooth: float = 2.0) -> np.ndarray:
