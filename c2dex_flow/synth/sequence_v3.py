@@ -24,12 +24,13 @@ from .hand_geometry import hand_vertices, penetration_fn
 from .motion import Motion, script_motion_v2
 from .motion_v3 import ObjectPlan, hand_motion, plan_object_motion
 from .objects import CATALOG, object_mesh
-from .stability import HoldJudge, holding_grasp, true_convex_parts
+from .stability import HoldJudge, catalogue_parts, holding_grasp
 
 MOTION_V3 = MotionV3()
 STABILITY_V3 = StabilityV3()
 REPLAN_EVERY = 3   # failed grasps after which the object path is drawn again
 HOLD_ROOM = 0.0005  # m
+TABLE_DEPTH = 0.002  # m: the hand never goes deeper into the table (the GT sanity rule of v1/v2)
 
 
 @dataclass
@@ -79,7 +80,12 @@ def _motion(hand, shape, mesh, model, grasp: Grasp, plan: ObjectPlan, wrist, fps
         return None  # v2 fell back to the rigid hold without testing it, and it lets go
     if not judge.holds(record["sds"]):
         return None
-    info["max_penetration_m"] = float(depth_fn(motion)[0].max())  # the true depth, not the gate's
+    obj, table = depth_fn(motion)
+    info["max_penetration_m"] = float(obj.max())  # the true depth, not the gate's
+    # where no open pre-shape kept out of the object (v2 then approaches with the grasp's own
+    # pose), the approach can sweep through it: such a grasp is replaced, not kept
+    if obj.max() > judge.cfg.max_depth_m + HOLD_ROOM or table.max() > TABLE_DEPTH:
+        return None
     return motion, info, record["frames"], record["sds"]
 
 
@@ -102,7 +108,7 @@ def make_truth_v3(hand, shape: torch.Tensor, obj_name: str, objects: tuple[str, 
     for _ in range(len(objects)):
         mesh = object_mesh(obj_name)
         model = ObjectModel.from_trimesh(mesh, name=obj_name)
-        judge = HoldJudge(hand, shape, true_convex_parts(mesh, cfg), cfg)
+        judge = None  # built after the first touching grasp: CoACD is the slow part
         plan = plan_object_motion(rest, n_frames, fps, MOTION_V3, rng, mesh.vertices)
         for attempt in range(1, cfg.attempts + 1):
             if attempt > 1 and (attempt - 1) % REPLAN_EVERY == 0:
@@ -112,6 +118,7 @@ def make_truth_v3(hand, shape: torch.Tensor, obj_name: str, objects: tuple[str, 
                     grasp = synthesize_grasp(hand, shape, obj_name, model, rng)
             except RuntimeError:  # no touching grasp of this object at all
                 break
+            judge = judge or HoldJudge(hand, shape, catalogue_parts(obj_name, cfg), cfg)
             probe = plan.object_poses[judge.frames(plan.held)]
             held = holding_grasp(hand, shape, mesh, grasp, judge, probe)
             if held is None:

@@ -13,6 +13,7 @@ lets the object go, as ObMan and DexGraspNet filter their grasps by simulation.
 from __future__ import annotations
 
 import dataclasses
+from functools import cache
 
 import numpy as np
 import torch
@@ -23,6 +24,7 @@ from ..metrics.contact import evenly_spaced
 from ..sim.displacement import SDConfig, hand_pieces, simulation_displacement
 from .config import StabilityV3
 from .grasp import FINGERS, Grasp
+from .objects import object_mesh
 
 # MANO pose rows and skinning bones of each finger (anny: bone 0 wrist, then 3 per finger)
 FINGER_JOINTS = {"index": (0, 2, (1, 2, 3)), "middle": (3, 2, (4, 5, 6)), "little": (6, 2, (7, 8, 9)),
@@ -39,6 +41,13 @@ def true_convex_parts(mesh: trimesh.Trimesh, cfg: StabilityV3) -> list[trimesh.T
     model = ObjectModel.from_trimesh(loaded)
     return model.convex_decomposition(ConvexDecompositionConfig(threshold=cfg.convex_threshold,
                                                                 max_convex_hull=cfg.convex_max_hulls, seed=0))
+
+
+@cache
+def catalogue_parts(name: str, cfg: StabilityV3) -> tuple[trimesh.Trimesh, ...]:
+    """`true_convex_parts` of a catalogue object, once per process (CoACD takes up to ~45 s
+    on the bowl; the catalogue's meshes are fixed, so the parts are too)."""
+    return tuple(true_convex_parts(object_mesh(name), cfg))
 
 
 def _vertices(hand, shape: torch.Tensor, pose: np.ndarray, rot: np.ndarray, transl: np.ndarray) -> np.ndarray:
@@ -89,9 +98,10 @@ def press(hand, shape: torch.Tensor, mesh: trimesh.Trimesh, grasp: Grasp, depth:
 class HoldJudge:
     """SD of the true hand at held frames, with the sequence's convex parts (world frame, gravity −z)."""
 
-    def __init__(self, hand, shape: torch.Tensor, parts: list[trimesh.Trimesh], cfg: StabilityV3,
+    def __init__(self, hand, shape: torch.Tensor, parts: list[trimesh.Trimesh] | tuple[trimesh.Trimesh, ...],
+                 cfg: StabilityV3,
                  sd: SDConfig | None = None) -> None:
-        self.hand, self.shape, self.parts, self.cfg = hand, shape, parts, cfg
+        self.hand, self.shape, self.parts, self.cfg = hand, shape, list(parts), cfg
         self.sd = sd or SDConfig()
         self.pieces = hand_pieces(hand.weights.numpy(), self.sd.overlap)
 
