@@ -1,5 +1,6 @@
 """The per-sequence report (issue 11, docs/report.md): overlay video, contact heat map, error
-curves, a rerun recording and a summary. Thin: `c2dex_flow.report` draws and writes.
+curves, the physics timeline (object rise, hand forces, contacts), a rerun recording and a
+summary. Thin: `c2dex_flow.report` draws and writes.
 
 The robot hand shown is the executed one (`rl_refine`, else `replay`) when a simulation ran,
 else the retargeted trajectory. Ground truth, replay and refinement are optional inputs: an
@@ -16,8 +17,9 @@ from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.hand import load_track_hand
 from c2dex_flow.hand.trajectory import pose_hand
 from c2dex_flow.io.executed import read_executed
-from c2dex_flow.io.hoi import read_hoi
+from c2dex_flow.io.hoi import read_held_labels, read_hoi
 from c2dex_flow.io.robot_traj import read_robot_traj
+from c2dex_flow.metrics.contact import held_frames
 from c2dex_flow.metrics.execution import EXECUTION_COLUMNS
 from c2dex_flow.report.curves import (
     Curve,
@@ -25,13 +27,15 @@ from c2dex_flow.report.curves import (
     contact_frequency,
     hand_penetration,
     object_errors,
+    physics_of,
     robot_penetration,
 )
 from c2dex_flow.report.overlay import write_overlay
-from c2dex_flow.report.plots import contact_heatmap, error_plots
+from c2dex_flow.report.plots import contact_heatmap, error_plots, physics_timeline
 from c2dex_flow.report.rrd import RecordingConfig, write_recording
 from c2dex_flow.report.scene import ReportScene, actuated_from, poses, robot_track
 from c2dex_flow.robot import load_robot_hand
+from c2dex_flow.sim.scene import FINGERS
 
 log = logging.getLogger("c2dex_flow.tasks.report")
 STAGES = (("rl_refine", "rl"), ("replay", "replay"))   # preferred executed trajectory first
@@ -113,6 +117,10 @@ def report(ctx):
     contact_heatmap(ctx.out.path("contacts.png"), solved.object.mesh.vertices, freq,
                     f"{title}: contact frequency (radius {1000 * cfg['contact_radius']:.0f} mm)")
     error_plots(ctx.out.path("errors.png"), curves, title)
+    gravity = truth.gravity if truth is not None else solved.gravity
+    held = held_frames(truth.object.poses, read_held_labels(gt_art)) if truth is not None else None
+    physics = physics_of(executed, gravity, FINGERS, truth.object.poses if truth is not None else None, held)
+    physics_timeline(ctx.out.path("physics.png"), physics, f"{title}: in the simulator")
     write_recording(ctx.out.path("scene.rrd"), scene, curves,
                     (frames_art.file(nm).read_bytes() for nm in names), RecordingConfig(images=cfg["images"]))
     summary = {"seq": ctx.seq, "variant": ctx.variant, "frames": n, "robot": robot_view.label,
@@ -122,6 +130,7 @@ def report(ctx):
                "penetration_reference": curves.reference,
                **{f"{k}.{stage}": v for stage, row in metrics.items() for k, v in row.items()},
                **{k: v for k, v in curves.summary().items() if k.startswith("pen_max_m")},
+               **physics.summary(),
                "executed_status": {k: e.status for k, e in executed.items()}}
     ctx.out.write_json("summary.json", summary)
     ctx.out.info.update({"frames": n, "robot": robot_view.label, "penetration_reference": curves.reference})

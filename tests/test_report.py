@@ -26,13 +26,22 @@ from c2dex_flow.geometry.camera import intrinsics_from_fov, look_at
 from c2dex_flow.io.hoi import CameraTrack
 from c2dex_flow.metrics.contact import penetration, penetration_depth
 from c2dex_flow.metrics.execution import execution_errors, execution_metrics
-from c2dex_flow.report.curves import Curve, ErrorCurves, contact_frequency, hand_penetration, object_errors
+from c2dex_flow.report.curves import (
+    Curve,
+    ErrorCurves,
+    contact_frequency,
+    hand_penetration,
+    object_errors,
+    physics_of,
+)
 from c2dex_flow.report.html import SequenceEntry, write_index
 from c2dex_flow.report.overlay import write_overlay
-from c2dex_flow.report.plots import contact_heatmap, error_plots
+from c2dex_flow.report.plots import contact_heatmap, error_plots, physics_timeline
 from c2dex_flow.report.rrd import read_recording, write_recording
 from c2dex_flow.report.scene import ReportScene, robot_track
 from c2dex_flow.robot import load_robot_hand
+from c2dex_flow.sim.replay import Executed
+from c2dex_flow.sim.scene import FINGERS
 
 T, W, H = 6, 160, 120
 
@@ -115,6 +124,42 @@ def test_report_library_writes_video_pictures_and_recording(tmp_path):
         assert entity in entities
 
 
+def _execution(height: np.ndarray, tip: np.ndarray) -> Executed:
+    n = len(height)
+    transl = np.zeros((n, 3))
+    transl[:, 1] = height                       # gravity is −y in this world
+    eye = np.tile(np.eye(3), (n, 1, 1))
+    return Executed(eye, transl, np.zeros((n, 6)), eye, np.zeros((n, 3)), tip.sum(axis=1),
+                    (tip > 0).sum(axis=1), tip)
+
+
+def test_physics_timeline_shows_rise_forces_and_contacts(tmp_path):
+    """The timeline's numbers are the metric's rise and the recorded forces: a carried execution
+    rises with the truth and its thumb and index carry force over the held frames; one that never
+    touches stays at 0 with no force."""
+    n = 40
+    truth_h = np.concatenate([np.zeros(10), np.linspace(0, 0.15, 15), np.full(15, 0.15)])
+    truth = np.tile(np.eye(4), (n, 1, 1))
+    truth[:, 1, 3] = truth_h
+    held = np.arange(n) >= 10
+    tip = np.zeros((n, 5))
+    tip[held, 0], tip[held, 1] = 4.0, 3.0
+    executed = {"rl": _execution(truth_h - 0.01 * held, tip),
+                "replay": _execution(np.zeros(n), np.zeros((n, 5)))}
+    physics = physics_of(executed, np.array([0.0, -2.0, 0.0]), FINGERS, truth, held)
+    assert np.allclose(physics.true_rise, truth_h) and np.allclose(physics.rise["replay"], 0.0)
+    summary = physics.summary()
+    assert summary["peak_rise_m.rl"] == pytest.approx(0.14)
+    assert summary["peak_force_n.rl"] == pytest.approx(7.0)
+    assert summary["tip_frames.thumb.rl"] == 30 and summary["tip_frames.middle.rl"] == 0
+    assert summary["contact_frames.replay"] == 0 and summary["peak_force_n.replay"] == 0.0
+    image = cv2.imread(str(physics_timeline(tmp_path / "physics.png", physics, "s0")))
+    assert image is not None and image.shape[0] > 300
+    blind = physics_of(executed, None, FINGERS)       # no gravity known: no rise, forces still drawn
+    assert not blind.rise and blind.true_rise is None
+    assert cv2.imread(str(physics_timeline(tmp_path / "blind.png", blind, "s0"))) is not None
+
+
 def _links(page: str) -> list[str]:
     return [unquote(m) for m in re.findall(r"(?:href|src)='([^'#]+)'", page)]
 
@@ -146,7 +191,8 @@ SHORT = ["--set", "hoi.iterations=20", "--set", "retarget.solve.iterations=30",
          "--set", "retarget.init.iterations=20", "--set", "retarget.init.coarse_iterations=20",
          "--set", "sim.ppo.iterations=2", "--set", "sim.ppo.steps_per_env=8",
          "--set", "sim.env.num_envs=4", "--set", "sim.ppo.mini_batches=2"]
-FILES = ("overlay.mp4", "overlay.webm", "contacts.png", "errors.png", "scene.rrd", "summary.json")
+FILES = ("overlay.mp4", "overlay.webm", "contacts.png", "errors.png", "physics.png", "scene.rrd",
+         "summary.json")
 
 
 @pytest.mark.slow
@@ -173,7 +219,7 @@ def test_c2dex_report_writes_every_file_for_one_sequence(tmp_path):
         n += 1
     cap.release()
     assert n == 30                                            # the sequence's frames
-    for name in ("contacts.png", "errors.png"):
+    for name in ("contacts.png", "errors.png", "physics.png"):
         assert cv2.imread(str(folder / name)) is not None
     entities = read_recording(folder / "scene.rrd")
     assert entities["/world/human_hand"] == set(range(30)) and entities["/world/robot_hand/spheres"]
@@ -181,6 +227,7 @@ def test_c2dex_report_writes_every_file_for_one_sequence(tmp_path):
     summary = json.loads((folder / "summary.json").read_text())
     assert summary["robot"] == "rl" and summary["frames"] == 30 and "ate_pos_m.rl" in summary
     assert "lifted.rl" in summary and "carried_pct.replay" in summary
+    assert summary["peak_force_n.rl"] >= 0.0 and "tip_frames.thumb.replay" in summary
     page = (tmp_path / "results/synth/index.html").read_text()
     assert "<td>seq_0000</td>" in page                        # rl_success.csv, embedded
     for link in _links(page):

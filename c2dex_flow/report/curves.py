@@ -7,7 +7,10 @@
   D_pen^max), against the true object at its true poses — or, without ground truth, against
   the estimated object (then labelled so);
 - contact frequency: the share of frames in which an object vertex lies within `radius` of a
-  contact target (the heat map).
+  contact target (the heat map);
+- the physics timeline: the object's rise against gravity (`metrics.execution.rise`, the
+  quantity `lifted` compares), the simulator's hand → object normal forces and contact counts
+  as the execution recorded them, and the truly held frames (`metrics.contact.held_frames`).
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from scipy.spatial import cKDTree
 
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.metrics.contact import penetration_depth, to_object_frame
-from c2dex_flow.metrics.execution import execution_errors
+from c2dex_flow.metrics.execution import execution_errors, rise
 from c2dex_flow.metrics.retarget import sphere_penetration_depth, sphere_sdf
 
 
@@ -47,6 +50,45 @@ class ErrorCurves:
                 finite = c.values[np.isfinite(c.values)]
                 out[f"{name}.{c.label}"] = float(how(finite)) if len(finite) else float("nan")
         return out
+
+
+@dataclass
+class PhysicsTimeline:
+    """Per-frame physics of the executions of one sequence, {execution label: (T,) or (T, 5)}."""
+
+    fingers: tuple[str, ...]
+    rise: dict[str, np.ndarray]             # m, against gravity, from the first frame
+    force: dict[str, np.ndarray]            # N, whole hand → object normal force
+    tip_force: dict[str, np.ndarray]        # (T, 5) N, per fingertip link, `fingers` order
+    contacts: dict[str, np.ndarray]         # hand–object contact points
+    true_rise: np.ndarray | None = None     # m, the true object's (None: no ground truth)
+    held: np.ndarray | None = None          # (T,) bool, the truly held frames
+
+    def summary(self) -> dict[str, float]:
+        """Peak rise (m), peak whole-hand force (N) and frames in contact per execution, and the
+        frames each fingertip carries force, for the summary."""
+        out: dict[str, float] = {}
+        for label in self.force:
+            r = self.rise.get(label)
+            out[f"peak_rise_m.{label}"] = float(np.nanmax(r)) if r is not None else float("nan")
+            out[f"peak_force_n.{label}"] = float(np.max(self.force[label], initial=0.0))
+            out[f"contact_frames.{label}"] = int(np.count_nonzero(self.contacts[label]))
+            for k, f in enumerate(self.fingers):
+                out[f"tip_frames.{f}.{label}"] = int(np.count_nonzero(self.tip_force[label][:, k] > 0))
+        return out
+
+
+def physics_of(executed: dict, gravity: np.ndarray | None, fingers: tuple[str, ...],
+               truth_poses: np.ndarray | None = None, held: np.ndarray | None = None) -> PhysicsTimeline:
+    """The timeline of executions {label: sim.replay.Executed}; `gravity` (3,) the world's (None:
+    no rise), `truth_poses` (T, 4, 4) the true object, `held` (T,) its held frames."""
+    rises = {} if gravity is None else {k: rise(e.obj_transl, gravity) for k, e in executed.items()}
+    true_rise = None if gravity is None or truth_poses is None else rise(truth_poses[:, :3, 3], gravity)
+    return PhysicsTimeline(
+        fingers, rises, {k: np.asarray(e.force, np.float64) for k, e in executed.items()},
+        {k: np.asarray(e.tip_force, np.float64) for k, e in executed.items()},
+        {k: np.asarray(e.n_contacts) for k, e in executed.items()}, true_rise,
+        None if held is None else np.asarray(held, bool))
 
 
 def object_errors(executed: dict[str, np.ndarray], truth: np.ndarray) -> tuple[list[Curve], list[Curve]]:

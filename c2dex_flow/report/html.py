@@ -132,6 +132,7 @@ def sequence_section(entry: SequenceEntry, base: Path) -> str:
     links = []
     for name, label in (("overlay.mp4", "overlay video (mp4)"), ("overlay.webm", "overlay video (webm)"),
                         ("contacts.png", "contact heat map"), ("errors.png", "error curves"),
+                        ("physics.png", "physics timeline"),
                         ("scene.rrd", "rerun recording (rerun scene.rrd)"), ("summary.json", "summary")):
         if (f / name).is_file():
             links.append(f"<a href='{_rel(f / name, base)}'>{html.escape(label)}</a>")
@@ -141,7 +142,7 @@ def sequence_section(entry: SequenceEntry, base: Path) -> str:
         parts.append(_table_html(list(shown), [[_fmt(v) for v in shown.values()]]))
     if (f / "overlay.webm").is_file():
         parts.append(f"<video controls loop muted src='{_rel(f / 'overlay.webm', base)}'></video>")
-    for name in ("contacts.png", "errors.png"):
+    for name in ("contacts.png", "errors.png", "physics.png"):
         if (f / name).is_file():
             parts.append(f"<a href='{_rel(f / name, base)}'><img src='{_rel(f / name, base)}' "
                          f"alt='{html.escape(name)}'></a>")

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .curves import Curve, ErrorCurves
+from c2dex_flow.metrics.execution import LIFT_SHARE
+
+from .curves import Curve, ErrorCurves, PhysicsTimeline
 
 VIEWS = ((20, -60), (20, 30), (80, -90))   # (elevation, azimuth) in degrees
 
@@ -75,6 +77,64 @@ def error_plots(path: Path | str, curves: ErrorCurves, title: str, dpi: int = 10
     _panel(axes[2], curves.penetration_m, 1000.0, "penetration (mm)", "nothing to measure")
     axes[2].set_title(f"penetration into the {ref}", fontsize=9)
     axes[2].set_xlabel("frame")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+def _held_spans(ax, held: np.ndarray | None, label: bool) -> None:
+    """Shade the truly held frames (one band per run)."""
+    if held is None or not np.any(held):
+        return
+    h = np.concatenate([[False], np.asarray(held, bool), [False]])
+    starts, ends = np.flatnonzero(~h[:-1] & h[1:]), np.flatnonzero(h[:-1] & ~h[1:])
+    for k, (a, b) in enumerate(zip(starts, ends, strict=True)):
+        ax.axvspan(a - 0.5, b - 0.5, color="0.88", zorder=0, label="truly held" if label and k == 0 else None)
+
+
+def physics_timeline(path: Path | str, timeline: PhysicsTimeline, title: str, dpi: int = 100) -> Path:
+    """What happened in the simulator, per frame (three stacked panels): the object's rise against
+    gravity (executions and truth, with the `lifted` line at half the true peak), the hand → object
+    normal force of the first execution in total and per fingertip, and every execution's
+    hand–object contact count; the truly held frames shaded. A grasp that never loads, loads the
+    wrong link or starts too early is visible at a glance."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7.5), dpi=dpi, sharex=True)
+    rise_ax, force_ax, count_ax = axes
+    for k, ax in enumerate(axes):
+        _held_spans(ax, timeline.held, label=k == 0)
+    if timeline.true_rise is not None:
+        peak = float(np.max(timeline.true_rise))
+        rise_ax.plot(100.0 * timeline.true_rise, color="k", lw=2, label="truth")
+        rise_ax.axhline(100.0 * LIFT_SHARE * peak, color="k", ls=":", lw=1, label="lifted above")
+    for label, r in timeline.rise.items():
+        rise_ax.plot(100.0 * r, lw=1.5, label=label)
+    if not timeline.rise and timeline.true_rise is None:
+        rise_ax.text(0.5, 0.5, "no gravity direction known", ha="center", va="center",
+                     transform=rise_ax.transAxes, color="0.4")
+    rise_ax.set_ylabel("object rise (cm)")
+    if timeline.force:
+        label, total = next(iter(timeline.force.items()))
+        force_ax.plot(total, color="k", lw=1.5, ls="--", label=f"{label}: whole hand")
+        tips = timeline.tip_force[label]
+        for k, finger in enumerate(timeline.fingers):
+            if np.any(tips[:, k] > 0):
+                force_ax.plot(tips[:, k], lw=1.2, label=f"{finger} tip")
+        force_ax.set_title(f"hand → object normal force ({label})", fontsize=9)
+    else:
+        force_ax.text(0.5, 0.5, "no execution", ha="center", va="center", transform=force_ax.transAxes,
+                      color="0.4")
+    force_ax.set_ylabel("force (N)")
+    for label, n in timeline.contacts.items():
+        count_ax.step(np.arange(len(n)), n, where="mid", lw=1.2, label=label)
+    count_ax.set_ylabel("hand–object contacts")
+    count_ax.set_xlabel("frame")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8, loc="upper left")
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path)
