@@ -18,6 +18,7 @@ from c2dex_flow.sim.grip import (
     acceleration,
     holding_forces,
     pad_contact,
+    pad_spheres,
     reconstructed_mass,
     squeeze_targets,
 )
@@ -55,7 +56,15 @@ def test_pad_contact_measures_distance_and_inward_direction(setup):
     hand, q, wr, wt, sdf, poses = setup
     contact = pad_contact(hand, q, wr, wt, sdf, poses)
     i = list(hand.fingers).index("index")
-    assert contact.phi[0, i] == pytest.approx(0.005, abs=1e-3)
+    # the index pad link's nearest collision sphere (what MuJoCo collides), not the pad point
+    on_link = pad_spheres(hand)[i]
+    with torch.no_grad():
+        sph = hand.collision_spheres(torch.as_tensor(q[:1], dtype=torch.float32))
+    world = sph.centres[0].numpy()[on_link] @ wr[0].T + wt[0]
+    gaps = np.linalg.norm(world - poses[0, :3, 3], axis=1) - RADIUS - sph.radii.numpy()[on_link]
+    assert contact.phi[0, i] == pytest.approx(gaps.min(), abs=5e-4)
+    assert contact.sphere[0, i] == on_link[np.argmin(gaps)]
+    assert 0.0 < contact.phi[0, i] < 0.005                     # the sphere protrudes past the pad point
     normal = hand.pads(torch.as_tensor(q[:1])).normals[0, hand.pad_names.index("index")].numpy()
     assert contact.inward[0, i] @ normal > 0.95              # into the ball: along the pad normal
     assert np.linalg.norm(contact.inward[0], axis=1) == pytest.approx(np.ones(len(hand.fingers)))
@@ -124,11 +133,14 @@ def test_force_grip_presses_active_pads_by_the_servo_offset_of_their_force(setup
     pressed = squeeze_targets(hand, q, contact, GripConfig(enabled=True), active, HOLD)
     force = holding_forces(active[:1] & (contact.phi[:1] < 0.02), t, HOLD, GripConfig(enabled=True))[0]
     eps = 1e-4
-    J = np.stack([(hand.pads(torch.as_tensor(q[:1] + eps * np.eye(q.shape[1])[j])).positions[0].numpy()
-                   - hand.pads(torch.as_tensor(q[:1])).positions[0].numpy()) / eps
-                  for j in range(q.shape[1])], axis=-1)          # (pads, 3, n)
-    fingers = [hand.pad_names.index(f) for f in hand.fingers]
-    expected = np.einsum("fkn,fk->n", J[fingers], force[:, None] * contact.inward[0]) / HOLD.kp
+    chosen = contact.sphere[0]                                 # each finger's contact sphere
+
+    def centres(qq):
+        return hand.collision_spheres(torch.as_tensor(qq)).centres[0].numpy()[chosen]
+
+    J = np.stack([(centres(q[:1] + eps * np.eye(q.shape[1])[j]) - centres(q[:1])) / eps
+                  for j in range(q.shape[1])], axis=-1)          # (fingers, 3, n)
+    expected = np.einsum("fkn,fk->n", J, force[:, None] * contact.inward[0]) / HOLD.kp
     np.testing.assert_allclose(pressed[0] - reach[0], expected, atol=2e-4)
     assert np.abs(expected).max() > 0.01                       # rad: a real press, not rounding
 

@@ -9,7 +9,12 @@ inside the object ("virtual penetration"); the servo's error then becomes the gr
 
 `squeeze_targets` does that for any hand, the same way for every retargeting method:
 
-- a tip pad (`RobotHand.pads` of each finger) *grips* in frame t when it lies within `gate` of
+- a finger's tip pad is measured by the collision sphere of its pad link nearest the object
+  (`pad_spheres`: the simulator's hand geoms are these proxies, so this is where MuJoCo's
+  contact will be; the description's pad point sits 1–2 mm inside them on the Inspire, and a
+  pad brought "onto the surface" by that point pressed 1–2 mm too deep, which at kp 10 is
+  already more force than the formula below asks for);
+- a tip pad *grips* in frame t when it lies within `gate` of
   the surface of the object the trajectory was retargeted to (the reconstructed object at its
   estimated pose: no ground truth) — a property of the commanded poses, not of what a method
   claims, so baselines and C2Dex are treated alike;
@@ -93,39 +98,67 @@ def holding_forces(active: np.ndarray, thumb: int | None, hold: Holding, cfg: Gr
     return force
 
 
-def _pads(hand, q: torch.Tensor, fingers: list[int]) -> torch.Tensor:
-    return hand.pads(q).positions[..., fingers, :]
+def pad_spheres(hand) -> list[np.ndarray]:
+    """Per finger (`hand.fingers` order), the collision spheres on the link that carries its tip
+    pad: the geometry that touches the object in the simulator (its hand geoms are these
+    proxies), which can protrude a millimetre or two past the description's pad point."""
+    links = hand._pad_link.numpy()
+    sph = hand._sph_link.numpy()
+    out = []
+    for f in hand.fingers:
+        on = np.flatnonzero(sph == links[hand.pad_names.index(f)])
+        if not len(on):
+            raise ValueError(f"grip: {hand.name}'s {f} pad link has no collision sphere")
+        out.append(on)
+    return out
+
+
+def _contact_points(hand, q: torch.Tensor, spheres: np.ndarray) -> torch.Tensor:
+    """(T, F, 3) base-frame centres of the chosen sphere (T, F) of each finger."""
+    centres = hand.collision_spheres(q).centres                     # (T, S, 3)
+    idx = torch.as_tensor(spheres, dtype=torch.long)
+    return torch.gather(centres, 1, idx[..., None].expand(*idx.shape, 3))
 
 
 @dataclass
 class PadContact:
-    """Where each tip pad is against the object, per frame (F = the hand's fingers)."""
+    """Where each finger's tip pad is against the object, per frame (F = the hand's fingers):
+    its nearest collision sphere, as the simulator sees it."""
 
-    phi: np.ndarray        # (T, F) signed distance to the object surface, m (< 0 inside)
+    phi: np.ndarray        # (T, F) signed distance of that sphere's surface to the object, m (< 0 inside)
     inward: np.ndarray     # (T, F, 3) unit direction into the object (−∇φ), in the hand's base frame
+    sphere: np.ndarray     # (T, F) index of that sphere in `hand.collision_spheres`
 
 
 def pad_contact(hand, q: np.ndarray, wrist_rot: np.ndarray, wrist_transl: np.ndarray, sdf,
                 obj_poses: np.ndarray, step: float = 1e-3) -> PadContact:
-    """Each tip pad's distance to the object and the direction into it.
+    """Each finger's pad distance to the object and the direction into it: of the collision
+    spheres on the pad's link (`pad_spheres`), the one nearest the surface (φ(centre) − radius).
 
     `q` (T, n) actuated joints, `wrist_*` hand base → world, `sdf(points (N, 3) object frame)
     → (N,)` signed distance (m), `obj_poses` (T, 4, 4) object → world. The direction is the
-    central-difference gradient of the SDF (`step` m), so it needs no pad normals."""
-    fingers = [hand.pad_names.index(f) for f in hand.fingers]
+    central-difference gradient of the SDF at the sphere's centre (`step` m)."""
+    groups = pad_spheres(hand)
+    flat = np.concatenate(groups)
     with torch.no_grad():
-        pos = _pads(hand, torch.as_tensor(q, dtype=torch.float64), fingers).numpy()
-    world = np.einsum("tij,tfj->tfi", wrist_rot, pos) + wrist_transl[:, None]
-    local = np.einsum("tji,tfj->tfi", obj_poses[:, :3, :3], world - obj_poses[:, None, :3, 3])
-    T, F = local.shape[:2]
+        sph = hand.collision_spheres(torch.as_tensor(q, dtype=torch.float64))
+    centres, radii = sph.centres.numpy()[:, flat], sph.radii.numpy()[flat]
+    world = np.einsum("tij,tsj->tsi", wrist_rot, centres) + wrist_transl[:, None]
+    local = np.einsum("tji,tsj->tsi", obj_poses[:, :3, :3], world - obj_poses[:, None, :3, 3])
+    T, S = local.shape[:2]
     offsets = np.concatenate([np.zeros((1, 3)), step * np.eye(3), -step * np.eye(3)])   # (7, 3)
-    values = np.asarray(sdf((local[:, :, None] + offsets).reshape(-1, 3)), np.float64).reshape(T, F, 7)
-    grad = (values[..., 1:4] - values[..., 4:7]) / (2 * step)                             # object frame
+    values = np.asarray(sdf((local[:, :, None] + offsets).reshape(-1, 3)), np.float64).reshape(T, S, 7)
+    gap = values[..., 0] - radii                                                          # (T, S)
+    starts = np.cumsum([0] + [len(g) for g in groups])
+    best = np.stack([starts[k] + np.argmin(gap[:, starts[k]:starts[k + 1]], axis=1)
+                     for k in range(len(groups))], axis=1)                                # (T, F)
+    rows = np.arange(T)[:, None]
+    grad = (values[rows, best, 1:4] - values[rows, best, 4:7]) / (2 * step)               # object frame
     grad_world = np.einsum("tij,tfj->tfi", obj_poses[:, :3, :3], grad)
     grad_base = np.einsum("tji,tfj->tfi", wrist_rot, grad_world)
     norm = np.linalg.norm(grad_base, axis=-1, keepdims=True)
     inward = -np.divide(grad_base, norm, out=np.zeros_like(grad_base), where=norm > 1e-9)
-    return PadContact(values[..., 0], inward)
+    return PadContact(gap[rows, best], inward, flat[best])
 
 
 def squeeze_targets(hand, q: np.ndarray, contact: PadContact, cfg: GripConfig,
@@ -142,16 +175,15 @@ def squeeze_targets(hand, q: np.ndarray, contact: PadContact, cfg: GripConfig,
         grips &= np.asarray(active, bool)
     if not cfg.enabled or not grips.any():
         return q.copy()
-    fingers = [hand.pad_names.index(f) for f in hand.fingers]
     qt = torch.as_tensor(q, dtype=torch.float64)
     with torch.no_grad():
-        p0 = _pads(hand, qt, fingers)                          # (T, F, 3) base frame
+        p0 = _contact_points(hand, qt, contact.sphere)         # (T, F, 3) base frame
         eps = 1e-5
         cols = []
         for j in range(q.shape[1]):
             dq = torch.zeros_like(qt)
             dq[:, j] = eps
-            cols.append((_pads(hand, qt + dq, fingers) - p0) / eps)
+            cols.append((_contact_points(hand, qt + dq, contact.sphere) - p0) / eps)
     J = torch.stack(cols, dim=-1).numpy()                     # (T, F, 3, n)
     # m along the inward direction: onto the surface, and in mode "depth" `depth` past it
     push = np.maximum(contact.phi, 0.0) + (0.0 if force_mode else cfg.depth)
@@ -229,4 +261,4 @@ def grip_targets(hand, traj, ctrl_joints: list[str], obj, obj_poses: np.ndarray,
 
 
 __all__ = ["GripConfig", "Holding", "PadContact", "acceleration", "grip_targets", "holding_forces",
-           "pad_activity", "pad_contact", "reconstructed_mass", "squeeze_targets"]
+           "pad_activity", "pad_contact", "pad_spheres", "reconstructed_mass", "squeeze_targets"]
