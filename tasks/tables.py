@@ -13,7 +13,7 @@ from c2dex_flow.report.tables import count_cell, latex_tabular, markdown_table, 
 
 E2E_METHODS = {"full": "c2dex", "kp_vector": "kp_vector", "kp_dexpilot": "kp_dexpilot"}   # Table I
 ABLATION_METHODS = {"wo_cc": "wo_cc", "wo_lap": "wo_lap", "wo_cpl": "wo_cpl", "full": "full"}   # IV
-HOI_METHODS = ("init", "wo_cc", "c2dex")                                                       # II
+HOI_METHODS = ("init", "wo_cc", "c2dex", "truth")   # truth: the ground-truth hand scored alike (floor)                                                       # II
 E2E_COLUMNS = ("success_relaxed", "success_strict", "lifted", "carried_pct", "ate_pos_m", "ate_rot_rad")
 E2E_COUNTS = ("success_relaxed", "success_strict", "lifted")   # typeset as k/n
 HOI_COLUMNS = ("sd_cm", "pmpjpe_mm", "mpjpe_mm", "cd_cm2", "f5_pct", "contact_f1")
@@ -87,7 +87,9 @@ def table_ablation(ctx):
 
 
 def table_hoi(ctx):
-    """Table II: the imported estimate (`init`), w/o CC and C2Dex against the ground truth."""
+    """Table II: the imported estimate (`init`), w/o CC and C2Dex against the ground truth, and
+    the ground-truth hand itself scored by the same functions (`truth`: the floor, e.g. its SD
+    says whether the true grasp holds)."""
     names = {"full": "c2dex", "wo_cc": "wo_cc"}
     per_seq, seqs, generators = collect(ctx.input("hoi_eval"), lambda v, _: names.get(v), HOI_COLUMNS)
     init_seen: set[str] = set()
@@ -97,9 +99,10 @@ def table_hoi(ctx):
             continue
         init_seen.add(seq)
         t = art.table()
-        i = list(t["stage"]).index("init")
-        row = {k: float(t[k][i]) if k in t else float("nan") for k in HOI_COLUMNS}
-        per_seq.setdefault("init", []).append(row)
+        for stage in ("init", "truth"):
+            i = list(t["stage"]).index(stage)
+            per_seq.setdefault(stage, []).append({k: float(t[k][i]) if k in t else float("nan")
+                                                  for k in HOI_COLUMNS})
     missing = [m for m in HOI_METHODS if m not in per_seq]
     if missing:
         raise ValueError(f"table_hoi: no evaluated sequences for {', '.join(missing)} (run its variants)")
@@ -107,7 +110,8 @@ def table_hoi(ctx):
     caption = _caption(ctx, "HOI reconstruction against the ground truth", seqs, generators) + (
         " SD: simulation displacement; CD/F@5 of the object mesh; contact F1 of the hand's contacts "
         "with the true object (docs/metrics.md). The imported estimate has no contact targets: its F1 "
-        "is that of the imported hand's own contacts.")
+        "is that of the imported hand's own contacts. Calibration: truth = the ground-truth hand and "
+        "object scored by the same functions (the floor; its SD says whether the true grasp holds).")
     _write(ctx, "table_hoi", ["method", "n_seq", *HOI_COLUMNS], HOI_MD, HOI_TEX, rows, rows, caption, 2)
 
 

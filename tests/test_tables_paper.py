@@ -62,10 +62,10 @@ COLUMNS = ["sd_cm", "pmpjpe_mm", "mpjpe_mm", "cd_cm2", "f5_pct", "contact_f1"]
 
 
 def known_init_eval(ctx):
-    """init: every column 10 + i; the truth row is never a table row."""
+    """init: every column 10 + i; truth (the floor row): 0.5 + i."""
     i = int(ctx.source.files["value"].read_text())
     return {"table": {"stage": ["init", "truth"],
-                      **{c: np.array([10.0 + i, 0.0]) for c in COLUMNS}}}
+                      **{c: np.array([10.0 + i, 0.5 + i]) for c in COLUMNS}}}
 
 
 def known_hoi_eval(ctx):
@@ -182,8 +182,9 @@ def test_calibration_runs_under_its_own_variant_only(project):
 
 def test_hoi_table_rows_from_init_and_variants(project):
     rows = _rows(project.root / "results" / "fixture" / "table_hoi.csv")
-    assert list(rows) == ["init", "wo_cc", "c2dex"]
+    assert list(rows) == ["init", "wo_cc", "c2dex", "truth"]
     assert float(rows["init"]["sd_cm"]) == pytest.approx(11.0)   # one init row per sequence
+    assert float(rows["truth"]["sd_cm"]) == pytest.approx(1.5)   # the floor row, once per sequence
     assert float(rows["c2dex"]["pmpjpe_mm"]) == pytest.approx(2.0)
     assert float(rows["wo_cc"]["contact_f1"]) == pytest.approx(3.0)  # NaN-free mean of 2 and 4
 
