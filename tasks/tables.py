@@ -13,7 +13,7 @@ from c2dex_flow.report.tables import count_cell, latex_tabular, markdown_table, 
 
 E2E_METHODS = {"full": "c2dex", "kp_vector": "kp_vector", "kp_dexpilot": "kp_dexpilot"}   # Table I
 ABLATION_METHODS = {"wo_cc": "wo_cc", "wo_lap": "wo_lap", "wo_cpl": "wo_cpl", "full": "full"}   # IV
-HOI_METHODS = ("init", "wo_cc", "c2dex", "truth")   # truth: the ground-truth hand scored alike (floor)                                                       # II
+HOI_METHODS = ("init", "wo_cc", "c2dex", "truth")   # II; truth: the ground-truth hand scored alike (floor)
 E2E_COLUMNS = ("success_relaxed", "success_strict", "lifted", "carried_pct", "ate_pos_m", "ate_rot_rad")
 E2E_COUNTS = ("success_relaxed", "success_strict", "lifted")   # typeset as k/n
 HOI_COLUMNS = ("sd_cm", "pmpjpe_mm", "mpjpe_mm", "cd_cm2", "f5_pct", "contact_f1")
