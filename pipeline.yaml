@@ -61,7 +61,8 @@ params:
     scene: {timestep: 0.002, iterations: 50, impratio: 10.0, density: 500.0, friction: 1.0,
             torsional: 0.005, rolling: 0.0001, table: true, table_friction: 0.5, kp: 10.0,
             damping: 0.1, max_speed: 50.0,
-            collision: proxies}     # hand geoms = the retargeting's proxy spheres; c2dex_flow/sim/scene.py
+            collision: proxies,     # hand geoms = the retargeting's proxy spheres; c2dex_flow/sim/scene.py
+            wrist_path: track}   # the wrist target moves between frames, led by the weld's lag (sim/batch.py)
     register: true         # carry the trajectory onto the true initial object pose (sim/alignment.py)
     grip: {enabled: false, mode: force, depth: 0.02, gate: 0.02, damping: 0.0001, margin: 1.5,
            finger_force: 10.0, thumb_force: 15.0, ramp_frames: 1}   # servo targets that grip (sim/grip.py)
@@ -356,7 +357,7 @@ checks:
   hoi: {iterations: {min: 0}, lr: {above: 0}, near_band: {above: 0}, refresh_every: {min: 1}, log_every: {min: 1},
         contact_scale: {min: 0}}
   sim:
-    scene: {collision: {choices: [proxies, description]}}
+    scene: {collision: {choices: [proxies, description]}, wrist_path: {choices: [track, interpolate, hold]}}
     grip: {depth: {min: 0}, gate: {above: 0}, damping: {above: 0}, mode: {choices: [force, depth]},
            margin: {above: 0}, finger_force: {above: 0}, thumb_force: {above: 0}}
     env: {num_envs: {min: 1}, threads: {min: 1}, min_steps: {min: 0}, max_episode_length: {min: 1}}

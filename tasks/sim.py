@@ -117,7 +117,7 @@ def _finish(ctx, ex, truth, stage: str, method: str) -> None:
 
 def _replay(ctx, oracle: bool) -> None:
     traj, truth, model, index, _, ctrl = _setup(ctx, oracle)
-    sim = BatchSim(model, index, traj.fps, n=1)
+    sim = BatchSim(model, index, traj.fps, n=1, cfg=SceneConfig(**ctx.params["sim.scene"]))
     ref = make_reference(traj, index, truth[0].object.poses, ctrl=ctrl)
     with torch_threads(1):
         ex = rollout(sim, ref, None, EnvConfig(num_envs=1, threads=1))
@@ -167,15 +167,16 @@ def _refine(ctx, oracle: bool) -> None:
     env_cfg = EnvConfig(**ctx.params["sim.env"])
     ppo = PPOConfig(**{**ctx.params["sim.ppo"], "hidden": tuple(ctx.params["sim.ppo.hidden"])})
     ref = make_reference(traj, index, follow, start=gt.object.poses[0], ctrl=ctrl)
+    scene = SceneConfig(**ctx.params["sim.scene"])
     with torch_threads(1):
-        sim = BatchSim(model, index, traj.fps, n=env_cfg.num_envs, threads=env_cfg.threads)
+        sim = BatchSim(model, index, traj.fps, n=env_cfg.num_envs, threads=env_cfg.threads, cfg=scene)
         try:
             result = train_residual(sim, ref, env_cfg, ppo)
         finally:
             sim.close()
-        ex = rollout(BatchSim(model, index, traj.fps, n=1), ref, result.policy, env_cfg)
+        ex = rollout(BatchSim(model, index, traj.fps, n=1, cfg=scene), ref, result.policy, env_cfg)
         if ctx.params["sim.select"]:  # the reconstruction decides; the truth only judges
-            plain = rollout(BatchSim(model, index, traj.fps, n=1), ref, None, env_cfg)
+            plain = rollout(BatchSim(model, index, traj.fps, n=1, cfg=scene), ref, None, env_cfg)
             ctx.out.info["tracking_error_m"] = {"refined": tracking_error(ex, ref),
                                                 "open_loop": tracking_error(plain, ref)}
             ex, ctx.out.info["selected"] = select_execution(ex, plain, ref)

@@ -14,9 +14,17 @@
 The readers (`object_pose`, `wrist_pose`, `joints`, `tips`, `object_velocity`) are
 vectorised over the state array, computed once per frame and returned read-only.
 
-A frame of the trajectory is `substeps` physics steps with constant servo targets and a
-constant mocap (wrist) target; `frame_dt = substeps · timestep = 1 / fps` exactly (the
-timestep is adjusted to make it so).
+A frame of the trajectory is `substeps` physics steps with constant servo targets;
+`frame_dt = substeps · timestep = 1 / fps` exactly (the timestep is adjusted to make it so).
+The mocap (wrist) target moves from the previous frame's pose to this frame's over the frame's
+substeps (linear in position, normalised-linear in the quaternion), as a wrist following a
+30 fps trajectory moves between samples, and it is led by the weld's lag (`weld_lag`: MuJoCo
+treats the mocap body as still, so the welded hand trails a moving target by 2 τ ζ² · v, 2 cm
+at 1 m/s with the weld's τ = 10 ms): `SceneConfig.wrist_path = "track"`, the default.
+`"interpolate"` leaves the lag (the hand 1–2 cm behind its trajectory while it moves, off the
+object it should hold); `"hold"` jumps once per frame, and the weld then snaps the hand a
+frame's travel (1 cm at 0.3 m/s) within a few milliseconds, accelerations of 10–20 g that
+shake a held object loose (issue 20; docs/sim.md "Stepping").
 
 A copy *diverges* when its state becomes non-finite, MuJoCo reports an unstable
 acceleration (mjWARN_BADQACC: it then resets the data itself, which the rollout stepper sees
@@ -106,6 +114,22 @@ def _quats(R: np.ndarray) -> np.ndarray:
 def _mats(q: np.ndarray) -> np.ndarray:
     """(…, 4) wxyz → (…, 3, 3)."""
     return Rotation.from_quat(q.reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix().reshape(*q.shape[:-1], 3, 3)
+
+
+def weld_lag(model: mujoco.MjModel, index: SceneIndex) -> float:
+    """Seconds by which a body welded to a moving mocap body trails it at constant velocity.
+    MuJoCo treats the mocap body as still, so the weld's damping b resists the motion its
+    stiffness k pulls along: the body settles b/k · v behind. With solref (τ, ζ): b = 2/τ,
+    k = 1/(τ² ζ²), so b/k = 2 τ ζ² (20 ms for mjcf_write's 0.01 s, 1: 1 cm at 0.5 m/s); with
+    solref (−k, −b) directly b/k. 0 where the hand's base has no weld to a mocap body."""
+    for i in range(model.neq):
+        if model.eq_type[i] != mujoco.mjtEq.mjEQ_WELD:
+            continue
+        bodies = {int(model.eq_obj1id[i]), int(model.eq_obj2id[i])}
+        if index.base_body in bodies and any(model.body_mocapid[b] >= 0 for b in bodies):
+            ref0, ref1 = (float(v) for v in model.eq_solref[i])
+            return 2.0 * ref0 * ref1 ** 2 if ref0 > 0 else ref1 / ref0
+    return 0.0
 
 
 class _Sensors:
@@ -213,6 +237,11 @@ class BatchSim:
                 self._tip_of_body[b] = f
         self._jnt_qpos = {model.joint(n_).name: int(model.joint(n_).qposadr[0]) for n_ in range(model.njnt)}
         self._ctrl_qpos = np.array([self._jnt_qpos[j] for j in index.ctrl_joints], int)
+        self.weld_lag = weld_lag(model, index)
+        # the wrist target each copy's last frame ended at (where the next frame's path starts)
+        self._mocap_pos = np.tile(model.body_pos[model.body_mocapid >= 0][:1], (n, 1)) if model.nmocap else \
+            np.zeros((n, 3))
+        self._mocap_quat = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
 
     def close(self) -> None:
         if self._pool is not None:
@@ -273,6 +302,7 @@ class BatchSim:
             d.mocap_pos[0] = ref.wrist_transl[k]
             d.mocap_quat[0] = wrist_q[k]
             d.ctrl[:] = ref.ctrl[k]
+            self._mocap_pos[e], self._mocap_quat[e] = ref.wrist_transl[k], wrist_q[k]
             mujoco.mj_kinematics(m, d)              # the sites; forces read 0 until the first frame
             mujoco.mj_getState(m, d, self.state[e], self._spec)
             self._read_sites(e)
@@ -284,7 +314,32 @@ class BatchSim:
         self._tips[e, self._has_tip] = self.datas[e].site_xpos[self._tip_sites]
 
     # ------------------------------------------------------------------ stepping
-    def _run(self, envs, ctrl, mpos, mquat) -> None:
+    def wrist_path(self, mpos: np.ndarray, mquat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The mocap targets of every substep of the next frame, (n, substeps, 3) and (n,
+        substeps, 4) wxyz, from each copy's last target to `mpos` (n, 3), `mquat` (n, 4) (see
+        module): `"track"` interpolated and led by the weld's lag, `"interpolate"` interpolated,
+        `"hold"` the new target throughout."""
+        S = self.substeps
+        if self.cfg.wrist_path == "hold":
+            return (np.repeat(mpos[:, None], S, axis=1), np.repeat(mquat[:, None], S, axis=1))
+        a = (np.arange(1, S + 1) / S)[None, :, None]
+        p0, q0 = self._mocap_pos[:, None], self._mocap_quat[:, None]
+        q1 = np.where((np.einsum("ni,ni->n", self._mocap_quat, mquat) < 0)[:, None], -mquat, mquat)[:, None]
+        pos = p0 + a * (mpos[:, None] - p0)
+        quat = q0 + a * (q1 - q0)
+        quat /= np.linalg.norm(quat, axis=-1, keepdims=True)
+        if self.cfg.wrist_path == "interpolate" or self.weld_lag == 0.0:
+            return pos, quat
+        fps = 1.0 / (S * self.model.opt.timestep)
+        lead = self.weld_lag * fps                               # the lag in frames
+        pos = pos + lead * (mpos - self._mocap_pos)[:, None]
+        spin = (Rotation.from_quat(mquat[:, [1, 2, 3, 0]])
+                * Rotation.from_quat(self._mocap_quat[:, [1, 2, 3, 0]]).inv()).as_rotvec()   # world, a frame
+        ahead = Rotation.from_rotvec(np.repeat(lead * spin, S, axis=0))
+        led = (ahead * Rotation.from_quat(quat.reshape(-1, 4)[:, [1, 2, 3, 0]])).as_quat()
+        return pos, led[:, [3, 0, 1, 2]].reshape(quat.shape)
+
+    def _run(self, envs, ctrl, path_pos, path_quat) -> None:
         m = self.model
         bad = mujoco.mjtWarning.mjWARN_BADQACC
         for e in envs:
@@ -292,10 +347,10 @@ class BatchSim:
                 continue
             d = self.datas[e]
             d.ctrl[:] = ctrl[e]
-            d.mocap_pos[0] = mpos[e]
-            d.mocap_quat[0] = mquat[e]
             before = d.warning[bad].number
-            for _ in range(self.substeps):
+            for j in range(self.substeps):
+                d.mocap_pos[0] = path_pos[e, j]
+                d.mocap_quat[0] = path_quat[e, j]
                 mujoco.mj_step(m, d)
             self._contacts(e)
             mujoco.mj_getState(m, d, self.state[e], self._spec)
@@ -306,12 +361,15 @@ class BatchSim:
 
     def _roll(self, init: np.ndarray, control: np.ndarray, nstep: int, sensors: bool
               ) -> tuple[np.ndarray, np.ndarray | None]:
-        """`mujoco.rollout` of `nstep` steps from `init` (k, nstate) with constant `control`
-        (k, ncontrol): (states (k, nstep, nstate), sensordata or None). With sensors (the
-        one-step forward pass) in the calling thread, else on the sim's thread pool."""
+        """`mujoco.rollout` of `nstep` steps from `init` (k, nstate) with `control` (k, nstep,
+        ncontrol), or (k, ncontrol) held constant: (states (k, nstep, nstate), sensordata or
+        None). With sensors (the one-step forward pass) in the calling thread, else on the
+        sim's thread pool."""
         m = self.model
         k = len(init)
-        control = np.ascontiguousarray(np.broadcast_to(control[:, None], (k, nstep, control.shape[1])))
+        if control.ndim == 2:
+            control = control[:, None]
+        control = np.ascontiguousarray(np.broadcast_to(control, (k, nstep, control.shape[-1])))
         state = np.empty((k, nstep, self._nstate))
         sens = np.empty((k, nstep, m.nsensordata)) if sensors else None
         prev = m.opt.disableflags
@@ -326,11 +384,13 @@ class BatchSim:
             m.opt.disableflags = prev
         return state, sens
 
-    def _rollout(self, ctrl, mpos, mquat) -> None:
+    def _rollout(self, ctrl, mpos, mquat, path_pos, path_quat) -> None:
         m = self.model
         init = self.state
-        control = np.concatenate([ctrl, mpos, mquat], axis=1)
-        state, _ = self._roll(init, control, self.substeps, sensors=False)
+        control = np.concatenate([ctrl, mpos, mquat], axis=1)          # where the frame ends
+        S = self.substeps
+        path = np.concatenate([np.repeat(ctrl[:, None], S, axis=1), path_pos, path_quat], axis=2)
+        state, _ = self._roll(init, path, S, sensors=False)
         nq, nv = m.nq, m.nv
         times = np.concatenate([init[:, :1], state[:, :, 0]], axis=1)
         with np.errstate(invalid="ignore"):
@@ -418,12 +478,14 @@ class BatchSim:
         ctrl = np.asarray(ctrl, np.float64)
         mquat = _quats(np.asarray(wrist_rot, np.float64))
         mpos = np.asarray(wrist_transl, np.float64)
+        path_pos, path_quat = self.wrist_path(mpos, mquat)
         if self.stepper == "rollout":
-            self._rollout(ctrl, mpos, mquat)
+            self._rollout(ctrl, mpos, mquat, path_pos, path_quat)
         elif self._pool is None:
-            self._run(range(self.n), ctrl, mpos, mquat)
+            self._run(range(self.n), ctrl, path_pos, path_quat)
         else:
-            list(self._pool.map(lambda ch: self._run(ch, ctrl, mpos, mquat), self._chunks))
+            list(self._pool.map(lambda ch: self._run(ch, ctrl, path_pos, path_quat), self._chunks))
+        self._mocap_pos, self._mocap_quat = mpos.copy(), mquat.copy()
         self._cache.clear()
 
     # ------------------------------------------------------------------ reading

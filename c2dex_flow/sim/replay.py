@@ -1,9 +1,10 @@
 """Open-loop execution of a robot trajectory in a scene → the executed trajectory.
 
 Frame 0 is the reference state of frame 0 (the object at its true initial pose); each
-following frame applies that frame's servo targets and wrist pose for one frame's time
-(`BatchSim`). A diverging simulation stops the execution: the remaining frames stay NaN and
-the trajectory is marked `status="unstable"` (a failure for the metrics, never a crash).
+following frame applies that frame's servo targets for one frame's time while the wrist
+target moves from the previous frame's pose to this frame's (`BatchSim`). A diverging
+simulation stops the execution: the remaining frames stay NaN and the trajectory is marked
+`status="unstable"` (a failure for the metrics, never a crash).
 """
 
 from __future__ import annotations

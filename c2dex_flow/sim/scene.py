@@ -69,11 +69,15 @@ class SceneConfig:
     damping: float = 0.1            # finger joint damping (generated MJCF only)
     max_speed: float = 50.0         # m/s or rad/s: a body faster than this is a diverged simulation
     collision: str = "proxies"      # hand collision geoms: proxies (its spheres) | description
+    wrist_path: str = "track"       # mocap target between frames: track | interpolate | hold (sim/batch.py)
 
     def __post_init__(self) -> None:
         if self.collision not in ("proxies", "description"):
             raise ValueError("sim.scene.collision must be 'proxies' or 'description', "
                              f"got {self.collision!r}")
+        if self.wrist_path not in ("track", "interpolate", "hold"):
+            raise ValueError("sim.scene.wrist_path must be 'track', 'interpolate' or 'hold', "
+                             f"got {self.wrist_path!r}")
 
 
 def _floats(a) -> str:
