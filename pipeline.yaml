@@ -64,8 +64,9 @@ params:
             collision: proxies,     # hand geoms = the retargeting's proxy spheres; c2dex_flow/sim/scene.py
             wrist_path: track}   # the wrist target moves between frames, led by the weld's lag (sim/batch.py)
     register: true         # carry the trajectory onto the true initial object pose (sim/alignment.py)
-    grip: {enabled: false, mode: force, depth: 0.02, gate: 0.02, damping: 0.0001, margin: 1.5,
-           finger_force: 10.0, thumb_force: 15.0, ramp_frames: 1}   # servo targets that grip (sim/grip.py)
+    grip: {enabled: true, mode: force, depth: 0.02, gate: 0.02, damping: 0.0001, margin: 12.0,
+           finger_force: 10.0, thumb_force: 15.0, ramp_frames: 5}   # servo targets that grip (sim/grip.py;
+                                                                    # margin, ramp: v3 dev, docs/tuning.md)
     select: true           # rl_refine keeps the open-loop run where it follows the reconstruction better
     env: {num_envs: 16, threads: 2, pos_scale: 0.02, rot_scale: 0.2, finger_scale: 0.15,
           rsi_fraction: 0.9, term_pos: 0.06, term_rot: 1.0, min_steps: 8, max_episode_length: 400,

@@ -72,7 +72,7 @@ def test_pad_contact_measures_distance_and_inward_direction(setup):
 
 def test_squeeze_presses_the_near_pad_in_and_keeps_the_rest(setup):
     hand, q, wr, wt, sdf, poses = setup
-    cfg = GripConfig(enabled=True, mode="depth", depth=0.01, gate=0.01)
+    cfg = GripConfig(enabled=True, mode="depth", depth=0.01, gate=0.01, ramp_frames=1)
     contact = pad_contact(hand, q, wr, wt, sdf, poses)
     grips = contact.phi < cfg.gate
     assert grips[0].sum() == 1 and not grips[2].any()
@@ -129,9 +129,11 @@ def test_force_grip_presses_active_pads_by_the_servo_offset_of_their_force(setup
     none = squeeze_targets(hand, q, contact, GripConfig(enabled=True), active, HOLD)
     np.testing.assert_array_equal(none, q)                     # a baseline: no stable contacts
     active[:, [i, t]] = True
-    reach = squeeze_targets(hand, q, contact, GripConfig(enabled=True, margin=1e-9), active, HOLD)
-    pressed = squeeze_targets(hand, q, contact, GripConfig(enabled=True), active, HOLD)
-    force = holding_forces(active[:1] & (contact.phi[:1] < 0.02), t, HOLD, GripConfig(enabled=True))[0]
+    cfg = GripConfig(enabled=True, margin=1.5, ramp_frames=1)
+    barely = GripConfig(enabled=True, margin=1e-9, ramp_frames=1)
+    reach = squeeze_targets(hand, q, contact, barely, active, HOLD)
+    pressed = squeeze_targets(hand, q, contact, cfg, active, HOLD)
+    force = holding_forces(active[:1] & (contact.phi[:1] < 0.02), t, HOLD, cfg)[0]
     eps = 1e-4
     chosen = contact.sphere[0]                                 # each finger's contact sphere
 

@@ -62,7 +62,7 @@ def _box_in_the_tripod(hand):
     return trimesh.creation.box((2 * half, 0.045, 0.02)), pose
 
 
-def _lift(hand, margin: float = 1.5, **scene) -> tuple[np.ndarray, np.ndarray]:
+def _lift(hand, margin: float = 1.5, ramp: int = 1, **scene) -> tuple[np.ndarray, np.ndarray]:
     """(the box's displacement relative to the hand base per frame (T,), m; its rise (T,), m)
     with the force grip of `margin` on the three pads and the wrist lifted 20 cm over frames
     30–60 (smoothstep: peak 1.2 m/s²)."""
@@ -89,7 +89,8 @@ def _lift(hand, margin: float = 1.5, **scene) -> tuple[np.ndarray, np.ndarray]:
     active[:, [hand.fingers.index(f) for f in FINGERS]] = True
     accel = np.gradient(np.gradient(wrist_t, axis=0), axis=0) * FPS ** 2
     hold = Holding(mass=index.mass, accel=accel, friction=cfg.friction, kp=cfg.kp)
-    targets = squeeze_targets(hand, q, contact, GripConfig(enabled=True, margin=margin), active, hold)
+    grip = GripConfig(enabled=True, margin=margin, ramp_frames=ramp)
+    targets = squeeze_targets(hand, q, contact, grip, active, hold)
     ctrl = targets[:, [hand.joint_names.index(n) for n in index.ctrl_joints]]
     ref = Reference(hand.expand(torch.as_tensor(q)).numpy(), list(hand.full_joint_names), ctrl,
                     wrist_rot, wrist_t, obj[:, :3, :3], obj[:, :3, 3], active, FPS)
@@ -105,9 +106,13 @@ def test_the_scene_defaults_are_the_held_box_settings():
 
 
 def test_a_tripod_grip_holds_a_box_through_a_20_cm_lift(hand):
-    drift, rise = _lift(hand)
-    assert drift[LIFT_START:LIFT_START + 31].max() < 0.002          # within 2 mm while lifting
-    assert rise[LIFT_START + 30] > 0.195                            # it went up with the hand
+    """At 1.5× the friction-only force (the formula's own margin) and at the pipeline's grip
+    (`GripConfig()`: margin 12, a 5-frame onset ramp)."""
+    default = GripConfig()
+    for margin, ramp in ((1.5, 1), (default.margin, default.ramp_frames)):
+        drift, rise = _lift(hand, margin, ramp)
+        assert drift[LIFT_START:LIFT_START + 31].max() < 0.002, margin    # within 2 mm while lifting
+        assert rise[LIFT_START + 30] > 0.195, margin                       # it went up with the hand
 
 
 def test_a_grip_far_weaker_than_the_formula_lets_the_box_slip(hand):

@@ -1,5 +1,5 @@
-"""Grip: servo targets that squeeze where a trajectory touches the object (issue 10; an option,
-off by default — on the dev set it did not raise success, docs/sim.md).
+"""Grip: servo targets that squeeze where a trajectory touches the object (issue 10; on by
+default since 2026-12-20 in mode "force", margin and ramp chosen on the v3 dev set, docs/sim.md).
 
 A retargeted trajectory puts the finger pads *on* the object's surface. Replayed through
 position servos, such a pose holds no force: the servo is at its target when the pad touches,
@@ -58,12 +58,12 @@ class GripConfig:
     depth: float = 0.02      # m: mode "depth": pad target past the surface, into the object (−∇φ)
     gate: float = 0.02       # m: a pad within this distance of the object surface grips
     damping: float = 1e-4    # m²: Levenberg damping of the per-frame least squares
-    enabled: bool = False
+    enabled: bool = True
     mode: str = "force"      # force (from the stable contacts and the holding force) | depth
-    margin: float = 1.5      # × the force that just holds the object by friction
+    margin: float = 12.0     # × the force that just holds the object by friction (v3 dev)
     finger_force: float = 10.0   # N: Inspire RH56DFX fingertip force (vendor specification)
     thumb_force: float = 15.0    # N: its thumb
-    ramp_frames: int = 1         # frames over which a grip's press rises from 0 (1: at once)
+    ramp_frames: int = 5         # frames over which a grip's press rises from 0 (1: at once)
 
     def __post_init__(self) -> None:
         if self.mode not in ("force", "depth"):
