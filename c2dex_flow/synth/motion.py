@@ -104,40 +104,50 @@ def script_motion(grasp: Grasp, wrist: np.ndarray, rest: np.ndarray, n_frames: i
     held = np.zeros(T, bool)
     held[phases["close"][1] - 1:phases["release"][0]] = True  # from the frame the fingers close
 
-    grasp_pose = grasp.pose
     if open_pose is None:
         open_pose = curl_template(0.12).numpy().astype(np.float64)
-    pose = np.empty((T, 15, 3))
     rot = np.empty((T, 3, 3))
     transl = np.empty((T, 3))
-    # hand in the object's frame over time: away → at the grasp → (held) → away again
-    retreat = -grasp.approach * rng.uniform(0.12, 0.18) + np.array([0, 0, rng.uniform(0.04, 0.08)])
-    start_rot = Rotation.from_rotvec(rng.normal(scale=0.25, size=3)) * Rotation.from_matrix(grasp.rot)
-    a0, a1 = phases["approach"]
-    s = smoothstep((np.arange(a0, a1) - a0) / max(1, a1 - a0 - 1))
-    slerp = Slerp([0.0, 1.0], Rotation.concatenate([start_rot, Rotation.from_matrix(grasp.rot)]))
-    rel_rot = np.empty((T, 3, 3))
-    rel_t = np.empty((T, 3))
-    rel_rot[a0:a1] = slerp(s).as_matrix()
-    rel_t[a0:a1] = grasp.transl + retreat * (1 - s)[:, None]
-    pose[a0:a1] = open_pose
-    c0, c1 = phases["close"]
-    s_close = smoothstep((np.arange(c0, c1) - c0 + 1) / (c1 - c0))
-    pose[c0:c1] = open_pose + (grasp_pose - open_pose) * s_close[:, None, None]
-    rel_rot[c0:] = grasp.rot
-    rel_t[c0:] = grasp.transl
-    pose[c1:] = grasp_pose
-    r0, r1 = phases["release"]
-    s_rel = smoothstep((np.arange(r0, r1) - r0 + 1) / (r1 - r0))
-    opening = np.clip(s_rel * 2, 0, 1)  # fingers open first, then the hand retreats
-    leaving = smoothstep(np.clip(s_rel * 2 - 1, 0, 1))
-    pose[r0:r1] = grasp_pose + (open_pose - grasp_pose) * opening[:, None, None]
-    rel_t[r0:r1] = grasp.transl + retreat * leaving[:, None]
+    pose, rel_rot, rel_t = hand_in_object_frame(grasp, phases, open_pose, T, rng)
     # the hand follows the object while held; before and after, the object rests
     for t in range(T):
         anchor = obj[t]
         rot[t], transl[t] = hand_in_world(anchor, rel_rot[t], rel_t[t], wrist)
     return Motion(fps, obj, pose, rot, transl, held, phases)
+
+
+def hand_in_object_frame(grasp: Grasp, phases: dict[str, tuple[int, int]], open_pose: np.ndarray, T: int,
+                         rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(pose (T, 15, 3), rotation (T, 3, 3), translation (T, 3)): the hand in the object's frame
+    (v1's, also v3's): it approaches from 12–18 cm back along the grasp's approach direction and
+    4–8 cm up with the fingers open, closes, holds the grasp, and, where the phases have a
+    release, opens the fingers first and then retreats. Draws from `rng` the retreat, then the
+    start rotation."""
+    pose = np.empty((T, 15, 3))
+    rel_rot = np.empty((T, 3, 3))
+    rel_t = np.empty((T, 3))
+    retreat = -grasp.approach * rng.uniform(0.12, 0.18) + np.array([0, 0, rng.uniform(0.04, 0.08)])
+    start_rot = Rotation.from_rotvec(rng.normal(scale=0.25, size=3)) * Rotation.from_matrix(grasp.rot)
+    a0, a1 = phases["approach"]
+    s = smoothstep((np.arange(a0, a1) - a0) / max(1, a1 - a0 - 1))
+    slerp = Slerp([0.0, 1.0], Rotation.concatenate([start_rot, Rotation.from_matrix(grasp.rot)]))
+    rel_rot[a0:a1] = slerp(s).as_matrix()
+    rel_t[a0:a1] = grasp.transl + retreat * (1 - s)[:, None]
+    pose[a0:a1] = open_pose
+    c0, c1 = phases["close"]
+    s_close = smoothstep((np.arange(c0, c1) - c0 + 1) / (c1 - c0))
+    pose[c0:c1] = open_pose + (grasp.pose - open_pose) * s_close[:, None, None]
+    rel_rot[c0:] = grasp.rot
+    rel_t[c0:] = grasp.transl
+    pose[c1:] = grasp.pose
+    r0, r1 = phases["release"]
+    if r1 > r0:
+        s_rel = smoothstep((np.arange(r0, r1) - r0 + 1) / (r1 - r0))
+        opening = np.clip(s_rel * 2, 0, 1)  # fingers open first, then the hand retreats
+        leaving = smoothstep(np.clip(s_rel * 2 - 1, 0, 1))
+        pose[r0:r1] = grasp.pose + (open_pose - grasp.pose) * opening[:, None, None]
+        rel_t[r0:r1] = grasp.transl + retreat * leaving[:, None]
+    return pose, rel_rot, rel_t
 
 
 # --- synthhoi-v2 -------------------------------------------------------------------------------

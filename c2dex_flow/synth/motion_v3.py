@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation, Slerp
 from ..metrics.execution import execution_metrics
 from .config import MotionV3
 from .grasp import Grasp
-from .motion import Motion, hand_in_world, smoothstep
+from .motion import Motion, hand_in_object_frame, hand_in_world, smoothstep
 
 PHASES_V3 = ("approach", "close", "lift", "move", "hold", "place", "release")
 
@@ -149,31 +149,6 @@ def hand_motion(plan: ObjectPlan, grasp: Grasp, wrist: np.ndarray, fps: float, r
                 open_pose: np.ndarray) -> Motion:
     """The hand for an object plan: v1's approach (12–18 cm away, fingers open) and close, the
     grasp held rigidly while held, and, when placed, v1's release (fingers open, then retreat)."""
-    T = len(plan.object_poses)
-    phases = plan.phases
-    pose = np.empty((T, 15, 3))
-    rel_rot = np.empty((T, 3, 3))
-    rel_t = np.empty((T, 3))
-    retreat = -grasp.approach * rng.uniform(0.12, 0.18) + np.array([0, 0, rng.uniform(0.04, 0.08)])
-    start_rot = Rotation.from_rotvec(rng.normal(scale=0.25, size=3)) * Rotation.from_matrix(grasp.rot)
-    a0, a1 = phases["approach"]
-    s = smoothstep((np.arange(a0, a1) - a0) / max(1, a1 - a0 - 1))
-    slerp = Slerp([0.0, 1.0], Rotation.concatenate([start_rot, Rotation.from_matrix(grasp.rot)]))
-    rel_rot[a0:a1] = slerp(s).as_matrix()
-    rel_t[a0:a1] = grasp.transl + retreat * (1 - s)[:, None]
-    pose[a0:a1] = open_pose
-    c0, c1 = phases["close"]
-    s_close = smoothstep((np.arange(c0, c1) - c0 + 1) / (c1 - c0))
-    pose[c0:c1] = open_pose + (grasp.pose - open_pose) * s_close[:, None, None]
-    rel_rot[c0:] = grasp.rot
-    rel_t[c0:] = grasp.transl
-    pose[c1:] = grasp.pose
-    r0, r1 = phases["release"]
-    if r1 > r0:
-        s_rel = smoothstep((np.arange(r0, r1) - r0 + 1) / (r1 - r0))
-        opening = np.clip(s_rel * 2, 0, 1)  # fingers open first, then the hand retreats
-        leaving = smoothstep(np.clip(s_rel * 2 - 1, 0, 1))
-        pose[r0:r1] = grasp.pose + (open_pose - grasp.pose) * opening[:, None, None]
-        rel_t[r0:r1] = grasp.transl + retreat * leaving[:, None]
+    pose, rel_rot, rel_t = hand_in_object_frame(grasp, plan.phases, open_pose, len(plan.object_poses), rng)
     rot, transl = hand_in_world(plan.object_poses, rel_rot, rel_t, wrist)
-    return Motion(fps, plan.object_poses.copy(), pose, rot, transl, plan.held.copy(), dict(phases))
+    return Motion(fps, plan.object_poses.copy(), pose, rot, transl, plan.held.copy(), dict(plan.phases))
