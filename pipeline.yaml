@@ -58,13 +58,13 @@ params:
     sd: {steps: 1000, duration: 0.1458333, friction: 3.0, torsional: 0.01, rolling: 0.0001,
          density: 500.0, iterations: 100, overlap: 0.3}   # c2dex_flow/sim/displacement.py
     # --- execution in physics (issue 10; tasks/sim.py, docs/sim.md) ---
-    scene: {timestep: 0.002, iterations: 50, impratio: 10.0, density: 500.0, friction: 1.0,
-            torsional: 0.005, rolling: 0.0001, table: true, table_friction: 0.5, kp: 10.0,
+    scene: {timestep: 0.002, iterations: 50, impratio: 10.0, density: 500.0, friction: 3.0,
+            torsional: 0.01, rolling: 0.0001, table: true, table_friction: 0.5, kp: 10.0,
             damping: 0.1, max_speed: 50.0,
             collision: proxies,     # hand geoms = the retargeting's proxy spheres; c2dex_flow/sim/scene.py
             wrist_path: track}   # the wrist target moves between frames, led by the weld's lag (sim/batch.py)
     register: true         # carry the trajectory onto the true initial object pose (sim/alignment.py)
-    grip: {enabled: true, mode: force, depth: 0.02, gate: 0.02, damping: 0.0001, margin: 12.0,
+    grip: {enabled: true, mode: force, depth: 0.02, gate: 0.02, damping: 0.0001, margin: 100.0,
            finger_force: 10.0, thumb_force: 15.0, ramp_frames: 5}   # servo targets that grip (sim/grip.py;
                                                                     # margin, ramp: v3 dev, docs/tuning.md)
     select: true           # rl_refine keeps the open-loop run where it follows the reconstruction better

@@ -107,7 +107,7 @@ def test_the_scene_defaults_are_the_held_box_settings():
 
 def test_a_tripod_grip_holds_a_box_through_a_20_cm_lift(hand):
     """At 1.5× the friction-only force (the formula's own margin) and at the pipeline's grip
-    (`GripConfig()`: margin 12, a 5-frame onset ramp)."""
+    (`GripConfig()`: margin 100, a 5-frame onset ramp)."""
     default = GripConfig()
     for margin, ramp in ((1.5, 1), (default.margin, default.ramp_frames)):
         drift, rise = _lift(hand, margin, ramp)

@@ -60,7 +60,8 @@ class GripConfig:
     damping: float = 1e-4    # m²: Levenberg damping of the per-frame least squares
     enabled: bool = True
     mode: str = "force"      # force (from the stable contacts and the holding force) | depth
-    margin: float = 12.0     # × the force that just holds the object by friction (v3 dev)
+    margin: float = 100.0    # × the force that just holds the object by friction (v3 dev: the
+                             # rated forces below bound it for every v3 object)
     finger_force: float = 10.0   # N: Inspire RH56DFX fingertip force (vendor specification)
     thumb_force: float = 15.0    # N: its thumb
     ramp_frames: int = 5         # frames over which a grip's press rises from 0 (1: at once)

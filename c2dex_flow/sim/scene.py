@@ -18,7 +18,7 @@ Contact and solver settings (`SceneConfig`, documented in docs/sim.md):
   friction cones with impratio 10 (MuJoCo's advice for grasping: stiffer friction than
   normal forces, less creep of a held object);
 - object–hand contacts use the object's parameters (geom priority 1): condim 4 (sliding
-  and torsional friction), sliding friction 1.0, torsional 0.005 m; the table: condim 3,
+  and torsional friction), sliding friction 3.0, torsional 0.01 m (`sim.sd`'s); the table: condim 3,
   friction 0.5;
 - the object's mass and inertia from a uniform density (500 kg/m³ default) over its parts;
 - finger servos kp 10 N·m/rad (Inspire, generated MJCF), joint damping 0.1, the wrist weld's
@@ -60,8 +60,8 @@ class SceneConfig:
     iterations: int = 50
     impratio: float = 10.0
     density: float = 500.0          # kg/m³
-    friction: float = 1.0           # object–hand sliding friction
-    torsional: float = 0.005        # m
+    friction: float = 3.0           # object–hand sliding friction (= sim.sd's: docs/sim.md)
+    torsional: float = 0.01         # m (= sim.sd's)
     rolling: float = 0.0001         # m
     table: bool = True
     table_friction: float = 0.5
