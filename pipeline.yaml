@@ -9,6 +9,7 @@ datasets:
   synth_holdout: {adapter: synthetic, root: data/holdout}  # docs/tuning.md: a fresh split (seed 303) for rules the test set suggested
   synth3_dev: {adapter: synthetic, root: data/dev3}      # docs/tuning.md: synthhoi-v3 dev set (seed 111)
   synth3_test: {adapter: synthetic, root: data/test3}    # docs/tuning.md: synthhoi-v3 test set (seed 222), acceptance only
+  synth3_holdout: {adapter: synthetic, root: data/holdout3}   # docs/tuning.md: synthhoi-v3 holdout (seed 333), acceptance only
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
     root: data/dexycb
