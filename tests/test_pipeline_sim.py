@@ -48,3 +48,28 @@ def test_rl_eval_writes_the_success_table(tmp_path):
         shutil.rmtree(tmp_path / "cache" / "objects" / task)
     again = project.c2dex("run", "rl-eval", "-j", "1", *SHORT, timeout=900)
     assert "0 failed" in again.stdout and table.read_text() == first
+
+
+@pytest.mark.slow
+def test_the_oracle_lifts_and_carries_a_generated_pick_and_carry(tmp_path):
+    """The true HOI of a synthhoi-v3 pick-and-carry (a tennis ball lifted 15 cm, carried, placed:
+    the v3 dev set's seq_0008, generated again from its seed and index) through the C2Dex
+    retargeting and the pipeline's scene, grip and wrist tracking, open loop: the object is
+    lifted and carried (docs/sim.md); the never-moved object is not."""
+    import json
+
+    generate_sequence(tmp_path / "synth", 8, SynthConfig(n=10, seed=111, difficulty="medium"))
+    project = c2dex_project(tmp_path, tmp_path / "synth")
+    run = project.c2dex("run", "oracle_replay", "static_exec", "-j", "2",
+                        "--set", "retarget.solve.iterations=600", timeout=1200)
+    assert " 0 failed, 0 skipped" in run.stdout
+    info = {}
+    for manifest in (tmp_path / "cache" / "objects").glob("*/*/*/manifest.json"):
+        m = json.loads(manifest.read_text())
+        if m.get("task") in ("oracle_replay", "static_exec"):
+            info[m["task"]] = m["info"]
+    oracle = info["oracle_replay"]
+    assert oracle["lifted"] == 1.0 and oracle["carried_pct"] > 80.0 and oracle["success_relaxed"] == 1.0
+    assert oracle["peak_rise_m"] > 0.8 * oracle["true_peak_rise_m"]
+    assert oracle["pre_grasp_shift_cm"] < 0.5                      # the approach did not knock it
+    assert info["static_exec"]["success_relaxed"] == 0.0
