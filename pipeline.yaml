@@ -327,6 +327,7 @@ tasks:
              overlay.webm: "results/{dataset}/report/{seq}_{variant}/overlay.webm",
              contacts.png: "results/{dataset}/report/{seq}_{variant}/contacts.png",
              errors.png: "results/{dataset}/report/{seq}_{variant}/errors.png",
+             physics.png: "results/{dataset}/report/{seq}_{variant}/physics.png",
              scene.rrd: "results/{dataset}/report/{seq}_{variant}/scene.rrd",
              summary.json: "results/{dataset}/report/{seq}_{variant}/summary.json"}
 
