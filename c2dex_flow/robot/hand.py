@@ -7,6 +7,7 @@ for a left hand). Joint vectors are actuated vectors (…, n) unless a name says
 
 from __future__ import annotations
 
+import functools
 import logging
 import warnings
 from pathlib import Path
@@ -36,6 +37,12 @@ from .kinematics import KinematicTree, base_from_root, gather, matvec, to_homoge
 from .mjcf_write import MjcfContent, MjcfOptions, to_mjcf
 
 log = logging.getLogger(__name__)
+
+
+@functools.cache
+def _log_once(message: str) -> None:
+    """An informational line once per process (every task loads its hands anew)."""
+    log.info("%s", message)
 
 class Keypoints(NamedTuple):
     positions: torch.Tensor  # (…, 21, 3); masked entries sit at the base origin
@@ -115,8 +122,8 @@ class RobotHand(torch.nn.Module):
             warnings.warn(f"{self.name}: clamp_coupled=True clamps coupled joints away from the "
                           f"description's mimic rule: {text}", stacklevel=3)
         else:
-            log.info("%s: coupled joints %s their own limits by the coupling law: %s", self.name,
-                     "are clamped to" if clamp else "go past", text)
+            _log_once(f"{self.name}: coupled joints {'are clamped to' if clamp else 'go past'} "
+                      f"their own limits by the coupling law: {text}")
 
     def _init_points(self, spec: HandSpec) -> None:
         kp = spec.keypoints
