@@ -109,3 +109,13 @@ def c2dex_project(root: Path, data_root: Path, dataset: str = "synth",
     root.mkdir(parents=True, exist_ok=True)
     (root / "pipeline.yaml").write_text(yaml.safe_dump(pipeline, sort_keys=False))
     return ToyProject(root)
+
+
+def synth_folder(tmp_path_factory, name: str, cfg, hand=None) -> Path:
+    """A folder of `cfg.n` generated SynthHOI sequences (for module-scoped fixtures)."""
+    from c2dex_flow.synth.generate import generate_sequence
+
+    out = tmp_path_factory.mktemp(name)
+    for i in range(cfg.n):
+        generate_sequence(out, i, cfg, hand)
+    return out

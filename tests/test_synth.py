@@ -11,6 +11,7 @@ import sys
 import numpy as np
 import pytest
 import trimesh
+from conftest import synth_folder
 
 from c2dex_flow.hand import load_human_hand
 from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
@@ -35,10 +36,7 @@ def hand():
 
 @pytest.fixture(scope="module")
 def synth_dir(tmp_path_factory, hand):
-    out = tmp_path_factory.mktemp("synth")
-    for i in range(CFG.n):
-        generate_sequence(out, i, CFG, hand)
-    return out
+    return synth_folder(tmp_path_factory, "synth", CFG, hand)
 
 
 def test_layout_and_frame_counts(synth_dir):

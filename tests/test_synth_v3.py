@@ -10,6 +10,7 @@ import json
 import numpy as np
 import pytest
 import trimesh
+from conftest import synth_folder
 
 from c2dex_flow.geometry import ConvexDecompositionConfig, ObjectModel
 from c2dex_flow.hand import load_human_hand
@@ -36,10 +37,7 @@ def hand():
 
 @pytest.fixture(scope="module")
 def v3_dir(tmp_path_factory, hand):
-    out = tmp_path_factory.mktemp("synth_v3")
-    for i in range(V3.n):
-        generate_sequence(out, i, V3, hand)
-    return out
+    return synth_folder(tmp_path_factory, "synth_v3", V3, hand)
 
 
 def _gt(v3_dir, seq):
