@@ -111,6 +111,14 @@ def _quats(R: np.ndarray) -> np.ndarray:
     return xyzw[:, [3, 0, 1, 2]].reshape(*R.shape[:-2], 4)
 
 
+def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product of wxyz quaternions (…, 4), broadcast."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
 def _mats(q: np.ndarray) -> np.ndarray:
     """(…, 4) wxyz → (…, 3, 3)."""
     return Rotation.from_quat(q.reshape(-1, 4)[:, [1, 2, 3, 0]]).as_matrix().reshape(*q.shape[:-1], 3, 3)
@@ -333,11 +341,14 @@ class BatchSim:
         fps = 1.0 / (S * self.model.opt.timestep)
         lead = self.weld_lag * fps                               # the lag in frames
         pos = pos + lead * (mpos - self._mocap_pos)[:, None]
-        spin = (Rotation.from_quat(mquat[:, [1, 2, 3, 0]])
-                * Rotation.from_quat(self._mocap_quat[:, [1, 2, 3, 0]]).inv()).as_rotvec()   # world, a frame
-        ahead = Rotation.from_rotvec(np.repeat(lead * spin, S, axis=0))
-        led = (ahead * Rotation.from_quat(quat.reshape(-1, 4)[:, [1, 2, 3, 0]])).as_quat()
-        return pos, led[:, [3, 0, 1, 2]].reshape(quat.shape)
+        # the frame's rotation in the world frame, q1 ⊗ q0⁻¹, scaled by the lead: (n, 4)
+        rel = _qmul(q1[:, 0], self._mocap_quat * np.array([1.0, -1.0, -1.0, -1.0]))
+        rel *= np.where(rel[:, :1] < 0, -1.0, 1.0)                 # the short way round
+        half = np.arctan2(np.linalg.norm(rel[:, 1:], axis=1), rel[:, 0])   # half the frame's angle
+        axis = np.divide(rel[:, 1:], np.sin(half)[:, None], out=np.zeros_like(rel[:, 1:]),
+                         where=np.abs(np.sin(half))[:, None] > 1e-12)
+        ahead = np.concatenate([np.cos(lead * half)[:, None], np.sin(lead * half)[:, None] * axis], axis=1)
+        return pos, _qmul(ahead[:, None], quat)
 
     def _run(self, envs, ctrl, path_pos, path_quat) -> None:
         m = self.model
