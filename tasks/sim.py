@@ -63,8 +63,8 @@ def _setup(ctx, oracle: bool = False):
     hoi = gt if oracle else read_hoi(ctx.input("hoi_solve"))
     parts = read_parts(ctx.input("gt_convex"))
     hand = load_robot_hand(traj.hand, side=traj.side)
-    model, index = build_scene(hand, parts, gt.object.poses[0], gt.gravity,
-                               SceneConfig(**ctx.params["sim.scene"]))
+    scene = SceneConfig(**ctx.params["sim.scene"])
+    model, index = build_scene(hand, parts, gt.object.poses[0], gt.gravity, scene)
     follow = hoi.object.poses.copy()
     if not oracle and ctx.params["sim.register"]:
         reg = initial_registration(hoi.object.poses[0], gt.object.poses[0])
@@ -75,7 +75,6 @@ def _setup(ctx, oracle: bool = False):
     grip = GripConfig(**ctx.params["sim.grip"])
     ctrl = None
     if grip.enabled:
-        scene = SceneConfig(**ctx.params["sim.scene"])
         # what the method knows: the reconstructed object's volume at the scene's density, its
         # reconstructed motion, the scene's friction and servo stiffness
         hold = Holding(mass=reconstructed_mass(hoi.object.mesh, scene.density),
@@ -85,7 +84,7 @@ def _setup(ctx, oracle: bool = False):
                                           ObjectModel.from_trimesh(hoi.object.mesh), follow, grip, hold)
         ctx.out.info["grip_frames"] = int(gripping.sum())
         ctx.out.info["grip_mass_kg"] = round(hold.mass, 4)
-    return traj, (gt, held), model, index, follow, ctrl
+    return traj, (gt, held), scene, model, index, follow, ctrl
 
 
 def judge(rot, transl, truth, valid: bool = True, force=None, n_contacts=None) -> dict[str, float]:
@@ -116,8 +115,8 @@ def _finish(ctx, ex, truth, stage: str, method: str) -> None:
 
 
 def _replay(ctx, oracle: bool) -> None:
-    traj, truth, model, index, _, ctrl = _setup(ctx, oracle)
-    sim = BatchSim(model, index, traj.fps, n=1, cfg=SceneConfig(**ctx.params["sim.scene"]))
+    traj, truth, scene, model, index, _, ctrl = _setup(ctx, oracle)
+    sim = BatchSim(model, index, traj.fps, n=1, cfg=scene)
     ref = make_reference(traj, index, truth[0].object.poses, ctrl=ctrl)
     with torch_threads(1):
         ex = rollout(sim, ref, None, EnvConfig(num_envs=1, threads=1))
@@ -162,12 +161,11 @@ def _curve_png(path, curve) -> None:
 def _refine(ctx, oracle: bool) -> None:
     import torch
 
-    traj, truth, model, index, follow, ctrl = _setup(ctx, oracle)
+    traj, truth, scene, model, index, follow, ctrl = _setup(ctx, oracle)
     gt = truth[0]
     env_cfg = EnvConfig(**ctx.params["sim.env"])
     ppo = PPOConfig(**{**ctx.params["sim.ppo"], "hidden": tuple(ctx.params["sim.ppo.hidden"])})
     ref = make_reference(traj, index, follow, start=gt.object.poses[0], ctrl=ctrl)
-    scene = SceneConfig(**ctx.params["sim.scene"])
     with torch_threads(1):
         sim = BatchSim(model, index, traj.fps, n=env_cfg.num_envs, threads=env_cfg.threads, cfg=scene)
         try:

@@ -96,6 +96,14 @@ def static_trajectory(rot_gt: np.ndarray, transl_gt: np.ndarray) -> tuple[np.nda
             np.repeat(np.asarray(transl_gt, np.float64)[:1], T, axis=0))
 
 
+def contact_load(force: np.ndarray | None, n_contacts: np.ndarray | None, n_frames: int) -> tuple[int, float]:
+    """(contact frames, peak force N) of an execution: frames with any hand–object contact point
+    (`n_contacts` (T,)), the largest total normal force (`force` (T,), NaN read as 0); None: none."""
+    f = np.zeros(n_frames) if force is None else np.nan_to_num(np.asarray(force, np.float64))
+    touching = np.zeros(n_frames, bool) if n_contacts is None else np.asarray(n_contacts) > 0
+    return int(touching.sum()), float(f.max()) if len(f) else 0.0
+
+
 def rise(transl: np.ndarray, gravity: np.ndarray) -> np.ndarray:
     """(T,) height over the first frame against `gravity` (any length), metres."""
     g = np.asarray(gravity, np.float64)
@@ -130,7 +138,5 @@ def manipulation_metrics(rot: np.ndarray, transl: np.ndarray, rot_gt: np.ndarray
         pre_grasp = float(100.0 * np.nanmax(shift)) if np.isfinite(shift).any() else float("nan")
     else:
         carried_pct = pre_grasp = float("nan")
-    f = np.zeros(len(transl)) if force is None else np.nan_to_num(np.asarray(force, np.float64))
-    touching = np.zeros(len(transl), bool) if n_contacts is None else np.asarray(n_contacts) > 0
-    return ManipulationMetrics(lifted, peak, true_peak, carried_pct, int(touching.sum()),
-                               float(f.max()) if len(f) else 0.0, pre_grasp)
+    frames, peak_force = contact_load(force, n_contacts, len(transl))
+    return ManipulationMetrics(lifted, peak, true_peak, carried_pct, frames, peak_force, pre_grasp)

@@ -23,7 +23,7 @@ from scipy.spatial import cKDTree
 
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.metrics.contact import penetration_depth, to_object_frame
-from c2dex_flow.metrics.execution import execution_errors, rise
+from c2dex_flow.metrics.execution import contact_load, execution_errors, rise
 from c2dex_flow.metrics.retarget import sphere_penetration_depth, sphere_sdf
 
 
@@ -71,8 +71,9 @@ class PhysicsTimeline:
         for label in self.force:
             r = self.rise.get(label)
             out[f"peak_rise_m.{label}"] = float(np.nanmax(r)) if r is not None else float("nan")
-            out[f"peak_force_n.{label}"] = float(np.max(self.force[label], initial=0.0))
-            out[f"contact_frames.{label}"] = int(np.count_nonzero(self.contacts[label]))
+            force = self.force[label]
+            frames, peak = contact_load(force, self.contacts[label], len(force))   # the metrics' definition
+            out[f"peak_force_n.{label}"], out[f"contact_frames.{label}"] = peak, frames
             for k, f in enumerate(self.fingers):
                 out[f"tip_frames.{f}.{label}"] = int(np.count_nonzero(self.tip_force[label][:, k] > 0))
         return out

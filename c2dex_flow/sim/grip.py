@@ -168,12 +168,10 @@ def squeeze_targets(hand, q: np.ndarray, contact: PadContact, cfg: GripConfig,
     the object than `cfg.gate`, and in mode "force" active (T, F) and pressed with the
     `holding_forces` of `hold`) moved onto its surface and past it, the other tip pads kept."""
     q = np.asarray(q, np.float64)
-    grips = contact.phi < cfg.gate
     force_mode = cfg.mode == "force"
-    if force_mode:
-        if active is None or hold is None:
-            raise ValueError("grip mode 'force' needs the trajectory's active contacts and the holding")
-        grips &= np.asarray(active, bool)
+    if force_mode and (active is None or hold is None):
+        raise ValueError("grip mode 'force' needs the trajectory's active contacts and the holding")
+    grips = gripping(contact, cfg, active)
     if not cfg.enabled or not grips.any():
         return q.copy()
     qt = torch.as_tensor(q, dtype=torch.float64)
@@ -202,6 +200,14 @@ def squeeze_targets(hand, q: np.ndarray, contact: PadContact, cfg: GripConfig,
     dq *= onset_ramp(grips.any(axis=1), cfg.ramp_frames)[:, None]
     lim = hand.limits.numpy()
     return np.clip(q + dq, lim[:, 0], lim[:, 1])
+
+
+def gripping(contact: PadContact, cfg: GripConfig, active: np.ndarray | None = None) -> np.ndarray:
+    """(T, F) the pads that grip: within `cfg.gate` of the surface and, in mode "force", active."""
+    grips = contact.phi < cfg.gate
+    if cfg.mode == "force" and active is not None:
+        grips &= np.asarray(active, bool)
+    return grips
 
 
 def onset_ramp(gripping: np.ndarray, frames: int) -> np.ndarray:
@@ -255,11 +261,9 @@ def grip_targets(hand, traj, ctrl_joints: list[str], obj, obj_poses: np.ndarray,
     active = pad_activity(hand, traj) if cfg.mode == "force" else None
     targets = squeeze_targets(hand, q, contact, cfg, active, hold)
     order = [hand.joint_names.index(n) for n in ctrl_joints]
-    grips = contact.phi < cfg.gate
-    if active is not None:
-        grips &= active
-    return targets[:, order], grips.any(axis=1) & cfg.enabled
+    return targets[:, order], gripping(contact, cfg, active).any(axis=1) & cfg.enabled
 
 
-__all__ = ["GripConfig", "Holding", "PadContact", "acceleration", "grip_targets", "holding_forces",
-           "pad_activity", "pad_contact", "pad_spheres", "reconstructed_mass", "squeeze_targets"]
+__all__ = ["GripConfig", "Holding", "PadContact", "acceleration", "grip_targets", "gripping",
+           "holding_forces", "pad_activity", "pad_contact", "pad_spheres", "reconstructed_mass",
+           "squeeze_targets"]
