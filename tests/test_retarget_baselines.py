@@ -57,6 +57,17 @@ def test_dex_retargeting_baselines(method, name):
     assert np.median(np.abs(traj.q - q_true)) < 0.1
 
 
+def test_dex_retargeting_leaves_no_temporary_files(tmp_path, monkeypatch):
+    """The package copies the URDF into a `mkdtemp` folder it never removes; ours is gone."""
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    hand = load_robot_hand("inspire")
+    dex_retarget(hand, _motion(hand, T=3)[1], "vector")
+    assert list(tmp_path.iterdir()) == []
+    assert tempfile.tempdir == str(tmp_path)
+
+
 def test_dex_retargeting_rejects_unknown_method():
     with pytest.raises(ValueError, match="must be one of"):
         dex_retarget(load_robot_hand("inspire"), np.zeros((2, 21, 3)), "anyteleop2")

@@ -67,6 +67,18 @@ def palm_scaling(hand: RobotHand, human_keypoints: np.ndarray) -> float:
     return float(robot / human)
 
 
+def _build_inside(config, directory: Path):
+    """`config.build()` with the package's own temporary copy of the URDF made inside
+    `directory`: `build` writes it to a fresh `mkdtemp` and never removes it (one leaked
+    folder per call in the system temp dir). Only the main thread of a worker calls this."""
+    saved = tempfile.tempdir
+    tempfile.tempdir = str(directory)
+    try:
+        return config.build()
+    finally:
+        tempfile.tempdir = saved
+
+
 def _config(hand: RobotHand, method: str, urdf: Path, cfg: DexRetargetConfig, scaling: float):
     from dex_retargeting.retargeting_config import RetargetingConfig
 
@@ -103,7 +115,8 @@ def dex_retarget(hand: RobotHand, human_keypoints: np.ndarray, method: str = "ve
     b = base_from_root(hand.description, hand.spec.base_link, hand.spec.link_from_base)
     root = local @ b[:3, :3]
     with tempfile.TemporaryDirectory() as tmp:
-        retargeting = _config(hand, method, kinematic_urdf(hand, Path(tmp)), cfg, scaling).build()
+        config = _config(hand, method, kinematic_urdf(hand, Path(tmp)), cfg, scaling)
+        retargeting = _build_inside(config, Path(tmp))
     indices = retargeting.optimizer.target_link_human_indices
     refs = root[:, indices[1]] - root[:, indices[0]]
     dof = retargeting.optimizer.robot.dof_joint_names
