@@ -185,4 +185,4 @@ def load_g1_arm(side: str, waist: str = "locked", config: G1Config | None = None
     return ArmModel(side=side, spec_builder=partial(build_g1_spec, config), tip_body=f"{side}_hand_base",
                     joint_names=names, velocity=np.asarray(velocity) * config.velocity_scale, rest=rest,
                     other_qpos=dict(zip(arm_joint_names(other), idle.tolist(), strict=True)),
-                    margin=config.collision_margin, sources=sources)
+                    margin=config.collision_margin, base_height=config.pelvis_height, sources=sources)

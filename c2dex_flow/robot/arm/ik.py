@@ -135,19 +135,38 @@ def solve_trajectory(arm: ArmModel, targets: np.ndarray, fps: float, config: Arm
 
 
 def _first_frame(arm: ArmModel, target: np.ndarray, cfg: ArmIKConfig, q_start: np.ndarray | None) -> Solution:
-    """The best of several starts (rest posture + seeded draws around it), no collision rows."""
+    """The best of several starts, no collision rows: the rest posture and seeded draws around
+    it; where none converges (a limit traps them all), `seeds` × 3 draws over the whole range."""
+    rng = np.random.default_rng(cfg.seed)
     if q_start is not None:
         starts = q_start[None]
     else:
-        rng = np.random.default_rng(cfg.seed)
         spread = rng.uniform(-1.0, 1.0, size=(max(cfg.seeds, 1) - 1, arm.n)) * (arm.upper - arm.lower) / 4
         starts = np.clip(np.concatenate([arm.rest[None], arm.rest + spread]), arm.lower, arm.upper)
+    best = _best_start(arm, target, starts, cfg)
+    converged = best.pos_err[0] < 10 * cfg.solve.pos_tol and best.rot_err[0] < 10 * cfg.solve.rot_tol
+    if q_start is None and not converged:
+        wide = rng.uniform(arm.lower, arm.upper, size=(3 * max(cfg.seeds, 1), arm.n))
+        other = _best_start(arm, target, wide, cfg)
+        if other.pos_err[0] + cfg.solve.rot_weight * other.rot_err[0] < \
+                best.pos_err[0] + cfg.solve.rot_weight * best.rot_err[0]:
+            best = other
+    return best
+
+
+def _best_start(arm: ArmModel, target: np.ndarray, starts: np.ndarray, cfg: ArmIKConfig) -> Solution:
     sol = solve(arm.chain, np.repeat(target, len(starts), axis=0), starts, arm.lower, arm.upper,
                 arm.rest, cfg.solve, max_iters=cfg.first_iters)
     cost = sol.pos_err + cfg.solve.rot_weight * sol.rot_err
-    # among starts that converge equally well, prefer the one farthest from the limits
+    # among starts that converge equally well, prefer one clear of contacts, then the one
+    # farthest from the limits
     margin = np.minimum(sol.q - arm.lower, arm.upper - sol.q).min(axis=1)
-    best = int(np.lexsort((-margin, np.round(cost, 5)))[0])
+    clearance = np.full(len(starts), -np.inf)
+    good = np.flatnonzero(np.round(cost, 5) <= np.round(cost.min(), 5))
+    for i in good:
+        dists = [c.dist for c in arm.contacts(sol.q[i]) if arm.relevant(c)]
+        clearance[i] = min(min(dists, default=arm.margin), cfg.safety_distance)
+    best = int(np.lexsort((-margin, -clearance, np.round(cost, 5)))[0])
     return Solution(sol.q[best:best + 1], sol.pos_err[best:best + 1], sol.rot_err[best:best + 1],
                     sol.iters[best:best + 1])
 

@@ -42,15 +42,18 @@ class Table:
 
 class ArmModel:
     """An arm: `joint_names` (n, the order of q), `lower`/`upper` (n,) position limits (rad),
-    `velocity` (n,) velocity limits (rad/s), `rest` (n,) the posture the IK leans towards.
+    `velocity` (n,) velocity limits (rad/s), `rest` (n,) the posture the IK leans towards,
+    `base_height` (m) the base origin above the floor.
 
     Built by a robot's loader (`load_g1_arm`); `side` is "left" or "right".
     """
 
     def __init__(self, *, side: str, spec_builder: Callable[[bool], mujoco.MjSpec], tip_body: str,
                  joint_names: list[str], velocity: np.ndarray, rest: np.ndarray,
-                 other_qpos: dict[str, float], margin: float, sources: dict[str, str]) -> None:
+                 other_qpos: dict[str, float], margin: float, base_height: float,
+                 sources: dict[str, str]) -> None:
         self.side = side
+        self.base_height = float(base_height)
         self._spec_builder = spec_builder
         spec = spec_builder(True)
         self.model = spec.compile()

@@ -1,9 +1,11 @@
 """Batched damped-least-squares pose IK inside joint boxes (numpy).
 
 One iteration for each of B problems: the pose error e = [p* − p; w·log(R* Rᵀ)] (base frame;
-w = `rot_weight` metres per radian), the geometric Jacobian J of the tip, optional extra rows
-(collision push-outs), the step dq = Jᵀ(JJᵀ + λ²I)⁻¹e with λ² growing with the error (far
-targets take short, stable steps), a null-space pull towards the rest posture, then the box
+w = `rot_weight` metres per radian), the geometric Jacobian J of the tip, the step
+dq = Jᵀ(JJᵀ + λ²I)⁻¹e with λ² growing with the error (far targets take short, stable steps);
+then, with lower priority, inside the null space that the pose leaves, optional extra rows
+(collision push-outs: the pose is never traded for them, a contact the redundancy cannot
+clear stays and is reported) and a pull towards the rest posture; then the box
 [lo, hi]: joints whose step would leave it are set on the bound and the step is solved again
 for the others (a small active set), so limits hold exactly and the free joints still track.
 """
@@ -26,7 +28,8 @@ ExtraRows = Callable[[np.ndarray, ChainPoses], tuple[np.ndarray, np.ndarray] | N
 class SolveConfig:
     """Iteration settings. Tolerances stop a problem early (m, rad); `damping` λ² = `damping` +
     `damping_gain`·|e|²; `max_step` (rad) caps the largest joint step of one iteration;
-    `posture_gain` the null-space pull towards the rest posture per iteration."""
+    `posture_gain` the null-space pull towards the rest posture per iteration; `push_damping`
+    (λ² of the push-outs) and `max_push` (rad, the largest joint step of a push)."""
 
     max_iters: int = 60
     pos_tol: float = 1e-4
@@ -36,6 +39,8 @@ class SolveConfig:
     damping_gain: float = 0.05
     max_step: float = 0.25
     posture_gain: float = 0.02
+    push_damping: float = 1e-3
+    max_push: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -95,30 +100,38 @@ def solve(chain: KinematicChain, target: np.ndarray, q0: np.ndarray, lo: np.ndar
     w = np.array([1.0, 1.0, 1.0, cfg.rot_weight, cfg.rot_weight, cfg.rot_weight])
     active = np.ones(batch, dtype=bool)
     iters = np.zeros(batch, dtype=int)
+    stalled = np.zeros(batch, dtype=bool)
     for _ in range(iters_max):
         poses = chain.poses(q)
         dp, dr = pose_error(target, poses.tip)
-        done = (np.linalg.norm(dp, axis=1) < cfg.pos_tol) & (np.linalg.norm(dr, axis=1) < cfg.rot_tol)
+        converged = (np.linalg.norm(dp, axis=1) < cfg.pos_tol) & (np.linalg.norm(dr, axis=1) < cfg.rot_tol)
         rows = extra(q, poses) if extra is not None else None
-        if rows is not None:  # a problem with a row to satisfy (a contact to push) is not done
-            done &= ~(np.abs(rows[1]) > 0).any(axis=1)
-        active &= ~done
+        pending = np.zeros(batch, dtype=bool) if rows is None else (np.abs(rows[1]) > 0).any(axis=1)
+        # done: tracked, and no contact left to push (or the push no longer moves anything)
+        active &= ~(converged & (~pending | stalled))
         if not active.any():
             break
         iters += active
         a = chain.jacobian(poses) * w[None, :, None]
         b = np.concatenate([dp, dr], axis=1) * w
         lam2 = cfg.damping + cfg.damping_gain * np.sum(b * b, axis=1)
-        if rows is not None:
-            a = np.concatenate([a, rows[0]], axis=1)
-            b = np.concatenate([b, rows[1]], axis=1)
         free = np.ones((batch, n))
         fixed_step = np.zeros((batch, n))
         for _pass in range(3):
             af = a * free[:, None, :]
             dq, pinv = _damped_step(af, b - (a @ fixed_step[..., None])[..., 0], lam2)
+            null = np.eye(n) - pinv @ af
+            if rows is not None:
+                # second priority: the push-outs, inside what the pose task leaves free
+                ac = rows[0] * free[:, None, :]
+                acn = ac @ null
+                resid = rows[1] - (rows[0] @ (dq * free + fixed_step)[..., None])[..., 0]
+                dq2, pinv2 = _damped_step(acn, resid, np.full(batch, cfg.push_damping))
+                push = (null @ dq2[..., None])[..., 0]
+                big = np.abs(push).max(axis=1, keepdims=True)  # short pushes: no jump into a new contact
+                dq = dq + push * np.minimum(1.0, cfg.max_push / np.maximum(big, 1e-12))
+                null = null @ (np.eye(n) - pinv2 @ acn)
             if rest is not None and cfg.posture_gain > 0:
-                null = np.eye(n) - pinv @ af
                 dq += (null @ (cfg.posture_gain * (rest - q))[..., None])[..., 0]
             dq = dq * free + fixed_step
             big = np.abs(dq).max(axis=1, keepdims=True)
@@ -128,7 +141,9 @@ def solve(chain: KinematicChain, target: np.ndarray, q0: np.ndarray, lo: np.ndar
                 break
             free[out] = 0.0
             fixed_step[out] = (np.clip(q + dq, lo, hi) - q)[out]
-        q = np.where(active[:, None], np.clip(q + dq, lo, hi), q)
+        new_q = np.clip(q + dq, lo, hi)
+        stalled = np.abs(new_q - q).max(axis=1) < 1e-6
+        q = np.where(active[:, None], new_q, q)
     tip = chain.poses(q).tip
     dp, dr = pose_error(target, tip)
     return Solution(q=q, pos_err=np.linalg.norm(dp, axis=1), rot_err=np.linalg.norm(dr, axis=1), iters=iters)
