@@ -11,7 +11,8 @@ datasets:
   synth3_test: {adapter: synthetic, root: data/test3}    # docs/tuning.md: synthhoi-v3 test set (seed 222), acceptance only
   synth3_holdout: {adapter: synthetic, root: data/holdout3}   # docs/tuning.md: synthhoi-v3 holdout (seed 333), acceptance only
   synth3_accept: {adapter: synthetic, root: data/accept3}     # docs/tuning.md: synthhoi-v3 (seed 444), acceptance of 2026-12-22
-  synth3_accept5: {adapter: synthetic, root: data/accept5}    # docs/tuning.md: synthhoi-v3 (seed 555), acceptance of the `oppose` variant
+  synth3_accept5: {adapter: synthetic, root: data/accept5}    # docs/tuning.md: synthhoi-v3 (seed 555), acceptance of the `oppose` variant; the planner's dev set since
+  synth3_accept6: {adapter: synthetic, root: data/accept6}    # docs/tuning.md: synthhoi-v3 (seed 666), acceptance of `sim.refine: cem`
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
     root: data/dexycb
@@ -77,6 +78,10 @@ params:
            approach_frames: 0, clearance: 0.01}   # servo targets that grip (sim/grip.py; margin,
                                                     # ramp, approach: v3 dev, docs/tuning.md)
     select: true           # rl_refine keeps the open-loop run where it follows the reconstruction better
+    refine: ppo            # rl_refine's refiner: ppo (residual PPO) | cem (receding-horizon CEM, sim/plan.py)
+    cem: {samples: 32, horizon: 20, commit: 4, iterations: 4, elites: 6, std: 0.3, min_std: 0.05,
+          knots: 3, w_pos: 100.0, w_rot: 3.0, w_action: 2.0, diverged_cost: 1000.0, threads: 2,
+          seed: 0}                                     # c2dex_flow/sim/plan.py PlannerConfig
     env: {num_envs: 16, threads: 2, pos_scale: 0.02, rot_scale: 0.2, finger_scale: 0.15,
           rsi_fraction: 0.9, term_pos: 0.06, term_rot: 1.0, min_steps: 8, max_episode_length: 400,
           seed: 0}                                     # c2dex_flow/sim/rl_env.py EnvConfig
@@ -284,8 +289,8 @@ tasks:
     params: [sim.scene, sim.register, sim.grip]
   rl_refine:
     fn: tasks/sim.py:rl_refine
-    inputs: [source, retarget_solve, hoi_solve, ground_truth, gt_convex]
-    params: [sim.scene, sim.register, sim.grip, sim.select, sim.env, sim.ppo]
+    inputs: [source, retarget_solve, hoi_solve, ground_truth, gt_convex, object_convex]
+    params: [sim.scene, sim.register, sim.grip, sim.select, sim.env, sim.ppo, sim.refine, sim.cem]
     export: {curve.png: "results/{dataset}/figures/{seq}_{variant}_rl_curve.png"}
   # calibration rows (issue 19): `static` (the object never moved) and `oracle` (the true HOI
   # through the C2Dex retargeting of Table III, then the same replay and refinement)
@@ -299,7 +304,7 @@ tasks:
   oracle_rl_refine:
     fn: tasks/sim.py:oracle_rl_refine
     inputs: [source, gt_retarget_solve, ground_truth, gt_convex]
-    params: [sim.scene, sim.grip, sim.select, sim.env, sim.ppo]
+    params: [sim.scene, sim.grip, sim.select, sim.env, sim.ppo, sim.refine, sim.cem]
   calibration:
     fn: tasks/sim.py:calibration
     scope: report
@@ -387,5 +392,8 @@ checks:
            approach_frames: {min: 0}, clearance: {min: 0}}
     env: {num_envs: {min: 1}, threads: {min: 1}, min_steps: {min: 0}, max_episode_length: {min: 1}}
     ppo: {iterations: {min: 1}, steps_per_env: {min: 1}, mini_batches: {min: 1}, epochs: {min: 1}}
+    refine: {choices: [ppo, cem]}
+    cem: {samples: {min: 1}, horizon: {min: 1}, commit: {min: 1}, iterations: {min: 1}, elites: {min: 1},
+          knots: {min: 1}, threads: {min: 1}, std: {above: 0}, min_std: {above: 0}}
   report: {contact_radius: {above: 0}}
   retarget: {method: {choices: [c2dex, anyteleop, dexpilot, geort]}}

@@ -13,6 +13,7 @@ and the same replay and refinement, following the true object: the ceiling of re
 plus physics under perfect perception.
 """
 
+import dataclasses
 import logging
 
 import numpy as np
@@ -45,6 +46,7 @@ from c2dex_flow.sim.grip import (
     plan_grasp,
     reconstructed_mass,
 )
+from c2dex_flow.sim.plan import PlannerConfig, execute, plan_residual
 from c2dex_flow.sim.ppo import PPOConfig, rollout, select_execution, tracking_error, train_residual
 from c2dex_flow.sim.rl_env import EnvConfig
 from c2dex_flow.sim.scene import SceneConfig, build_scene
@@ -166,7 +168,7 @@ def static_exec(ctx):
     ctx.out.info.update(values)
 
 
-def _curve_png(path, curve) -> None:
+def _curve_png(path, curve, xlabel: str = "PPO iteration", ylabel: str = "mean reward per step") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -174,14 +176,62 @@ def _curve_png(path, curve) -> None:
 
     fig, ax = plt.subplots(figsize=(5, 3), dpi=100)
     ax.plot(np.arange(1, len(curve) + 1), curve)
-    ax.set_xlabel("PPO iteration")
-    ax.set_ylabel("mean reward per step")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
 
 
 def _refine(ctx, oracle: bool) -> None:
+    if ctx.params["sim.refine"] == "cem":
+        _plan(ctx, oracle)
+    else:
+        _train(ctx, oracle)
+
+
+def _planning_scene(ctx, traj, scene: SceneConfig, start: np.ndarray, gravity: np.ndarray):
+    """(model, index) a method's planner rolls out in: the *perceived* object's convex parts at
+    the granted initial pose, its mass from their volume at `scene.density` (a method knows no
+    object's name). The `oracle` row plans in the true scene (perfect perception)."""
+    parts = read_parts(ctx.input("object_convex"))
+    hand = load_robot_hand(traj.hand, side=traj.side)
+    return build_scene(hand, parts, start, gravity, dataclasses.replace(scene, mass_source="density"))
+
+
+def _plan(ctx, oracle: bool) -> None:
+    """`sim.refine: cem`: a residual planned by receding-horizon CEM (sim/plan.py) in the
+    planning scene, then executed open-loop in the true one."""
+    traj, truth, scene, model, index, follow, ctrl, _ = _setup(ctx, oracle)
+    gt = truth[0]
+    env_cfg = EnvConfig(**ctx.params["sim.env"])
+    cem = PlannerConfig(**ctx.params["sim.cem"])
+    ref = make_reference(traj, index, follow, start=gt.object.poses[0], ctrl=ctrl)
+    plan_model, plan_index = (model, index) if oracle else _planning_scene(
+        ctx, traj, scene, gt.object.poses[0], gt.gravity)
+    with torch_threads(1):
+        sim = BatchSim(plan_model, plan_index, traj.fps, n=cem.samples, threads=cem.threads, cfg=scene)
+        try:
+            result = plan_residual(sim, ref, env_cfg, cem)
+        finally:
+            sim.close()
+        actions = result.actions
+        ctx.out.info["model_tracking_error_m"] = {"refined": result.tracking_error_m,
+                                                  "open_loop": result.open_loop_tracking_error_m}
+        ctx.out.info["selected"] = "refined"
+        if ctx.params["sim.select"] and result.open_loop_cost < result.cost:   # the model decides
+            actions, ctx.out.info["selected"] = np.zeros_like(actions), "open_loop"
+        ex = execute(BatchSim(model, index, traj.fps, n=1, cfg=scene), ref, actions, env_cfg)
+    np.save(ctx.out.path("residual.npy"), actions)
+    _curve_png(ctx.out.path("curve.png"), result.curve, "plan (every commit frames)", "best cost per frame")
+    ctx.out.info.update({"refiner": "cem", "curve": [round(float(v), 4) for v in result.curve],
+                         "train_s": result.seconds, "env_steps": result.env_frames,
+                         "model_cost": {"refined": result.cost, "open_loop": result.open_loop_cost}})
+    _finish(ctx, ex, truth, "rl", "oracle" if oracle else traj.method)
+
+
+def _train(ctx, oracle: bool) -> None:
+    """`sim.refine: ppo`: residual PPO in the scene, then the deterministic rollout."""
     import torch
 
     traj, truth, scene, model, index, follow, ctrl, _ = _setup(ctx, oracle)

@@ -85,6 +85,20 @@ def make_reference(traj, index: SceneIndex, obj_poses: np.ndarray, start: np.nda
                      None if start is None else np.asarray(start, np.float64))
 
 
+@dataclass
+class Snapshot:
+    """One copy's state (`BatchSim.snapshot`), to put copies back into (`BatchSim.restore`)."""
+
+    state: np.ndarray           # (nstate,) FULLPHYSICS
+    mocap_pos: np.ndarray       # (3,) the wrist target the last frame ended at
+    mocap_quat: np.ndarray      # (4,) wxyz
+    tips: np.ndarray            # (5, 3) fingertip sites
+    force: float                # N, hand → object after the last frame
+    n_contacts: int
+    tip_force: np.ndarray       # (5,) N
+    diverged: bool
+
+
 _EYE = np.eye(3)
 _ORTHO_TOL = 1e-12 + 1e-5 * _EYE   # scipy's orthogonality test: isclose(R Rᵀ, I, atol=1e-12)
 
@@ -320,6 +334,26 @@ class BatchSim:
             self._read_sites(e)
             self.diverged[e] = False
             self.force[e], self.n_contacts[e], self.tip_force[e] = 0.0, 0, 0.0
+        self._cache.clear()
+
+    def snapshot(self, e: int) -> Snapshot:
+        """Copy `e`'s whole simulated state (physics, wrist target, last contact read-out)."""
+        return Snapshot(self.state[e].copy(), self._mocap_pos[e].copy(), self._mocap_quat[e].copy(),
+                        self._tips[e].copy(), float(self.force[e]), int(self.n_contacts[e]),
+                        self.tip_force[e].copy(), bool(self.diverged[e]))
+
+    def restore(self, snap: Snapshot, envs=None) -> None:
+        """Put copies `envs` (default: all) in the state `snap` was taken in: a sampling planner
+        rolls every copy out from one committed state."""
+        envs = list(range(self.n)) if envs is None else list(envs)
+        self.state[envs] = snap.state
+        self._mocap_pos[envs], self._mocap_quat[envs] = snap.mocap_pos, snap.mocap_quat
+        self._tips[envs] = snap.tips
+        self.force[envs], self.n_contacts[envs], self.tip_force[envs] = snap.force, snap.n_contacts, snap.tip_force
+        self.diverged[envs] = snap.diverged
+        if self.stepper == "threads":           # that stepper steps the copies' MjData
+            for e in envs:
+                mujoco.mj_setState(self.model, self.datas[e], snap.state, self._spec)
         self._cache.clear()
 
     def _read_sites(self, e: int) -> None:

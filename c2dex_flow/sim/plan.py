@@ -1,0 +1,203 @@
+"""Sampling-based refinement of the residual (`sim.refine: cem`): receding-horizon
+cross-entropy planning in a MuJoCo model of the scene, as SPIDER and Do As I Do refine
+retargeted dexterous trajectories with MuJoCo (../shared/reference/methods.md §8), instead of
+(or beside) residual PPO.
+
+The residual is the `ResidualEnv`'s action (6 + nu, in ±1: wrist translation × `pos_scale`,
+wrist rotation × `rot_scale`, fingers × `finger_scale` of their range, added to the reference's
+targets of the next frame), so both refiners change the same thing by the same amounts. Per
+plan, from the committed state at frame t:
+
+- `samples` action sequences over the next `horizon` frames: the current mean plus Gaussian
+  noise drawn at `knots` evenly spaced frames and linearly interpolated (a smooth residual),
+  clipped to ±1; sample 0 is the mean itself, so a plan is never worse than its mean in the
+  model;
+- each is rolled out in its own copy of the model and costs, per frame, `w_pos` · the
+  object's distance (m) to the object trajectory the execution is asked to follow (the
+  *reconstruction*: never the truth) + `w_rot` · its rotation error (rad) + `w_action` · the
+  mean squared action; a diverged copy costs `diverged_cost` per remaining frame;
+- the `elites` cheapest give the next mean and standard deviation (`iterations` times);
+- the mean's first `commit` frames are executed in every copy and become the next committed
+  state; the rest of the mean, shifted, warm-starts the next plan.
+
+The result is an open-loop residual sequence (T, 6 + nu): the execution replays it
+(`execute`) from frame 0 like `replay`, so it is judged exactly like replay and PPO. The
+model it plans in is the caller's choice; `rl_refine` plans in a scene built from the
+*perceived* object (its convex parts at the reconstructed density) for a method, the true
+scene only for the `oracle` calibration row (perfect perception). Deterministic for a seed.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .batch import BatchSim, Reference
+from .replay import Executed, record
+from .rl_env import EnvConfig, ResidualEnv, _angle
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Receding-horizon CEM over the residual (module docstring)."""
+
+    samples: int = 32           # action sequences per iteration (= the planning model's copies)
+    horizon: int = 20           # frames looked ahead (a grasp and the lift it must survive)
+    commit: int = 4             # frames executed per plan
+    iterations: int = 4         # CEM updates per plan
+    elites: int = 6
+    std: float = 0.3            # initial noise, in action units (±1 = the env's full residual)
+    min_std: float = 0.05
+    knots: int = 3              # noise knots over the horizon (linear between them)
+    w_pos: float = 100.0        # cost per m of object position error, per frame
+    w_rot: float = 3.0          # per rad of object rotation error
+    w_action: float = 2.0       # per unit mean squared action (0.05 let the residual wander before contact,
+                                # where every sample costs the same)
+    diverged_cost: float = 1e3  # per frame left after a copy diverged
+    threads: int = 2
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        problems = []
+        for name in ("samples", "horizon", "commit", "iterations", "elites", "knots", "threads"):
+            if getattr(self, name) < 1:
+                problems.append(f"{name} must be ≥ 1, got {getattr(self, name)}")
+        if self.elites > self.samples:
+            problems.append(f"elites ({self.elites}) must not exceed samples ({self.samples})")
+        if self.commit > self.horizon:
+            problems.append(f"commit ({self.commit}) must not exceed horizon ({self.horizon})")
+        if not self.std > 0 or not self.min_std > 0:
+            problems.append("std and min_std must be > 0")
+        if problems:
+            raise ValueError("sim.cem: " + "; ".join(problems))
+
+
+@dataclass
+class PlanResult:
+    actions: np.ndarray                 # (T, 6 + nu): row k is the residual on frame k's targets (row 0 unused)
+    cost: float                         # the plan's cost in the planning model (whole sequence)
+    open_loop_cost: float               # the zero residual's, same model
+    tracking_error_m: float             # mean object distance to the followed trajectory, plan, in the model
+    open_loop_tracking_error_m: float   # the same with the zero residual
+    seconds: float = 0.0
+    env_frames: int = 0                 # copy-frames simulated
+    curve: list[float] = field(default_factory=list)   # the best sample's cost of each plan, per frame
+
+
+def _smooth_noise(rng: np.random.Generator, n: int, h: int, dim: int, knots: int) -> np.ndarray:
+    """(n, h, dim) standard normal at `knots` frames of the horizon, linear in between."""
+    k = min(knots, h)
+    at = np.linspace(0, h - 1, k) if k > 1 else np.zeros(1)
+    values = rng.standard_normal((n, k, dim))
+    if k == 1:
+        return np.repeat(values, h, axis=1)
+    frames = np.arange(h)
+    idx = np.clip(np.searchsorted(at, frames, side="right") - 1, 0, k - 2)
+    w = ((frames - at[idx]) / (at[idx + 1] - at[idx]))[None, :, None]
+    return (1 - w) * values[:, idx] + w * values[:, idx + 1]
+
+
+class _Model:
+    """The planning model: `samples` copies of a scene following `ref`, costed per frame."""
+
+    def __init__(self, sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: PlannerConfig):
+        self.sim, self.ref, self.cfg = sim, ref, cfg
+        self.env = ResidualEnv(sim, ref, EnvConfig(**{**vars(env_cfg), "num_envs": sim.n}))
+        self.frames = 0
+
+    def step_cost(self, actions: np.ndarray, k: int) -> np.ndarray:
+        """Step every copy with `actions` (n, A) to frame k; (n,) cost of the state reached."""
+        env, ref, c = self.env, self.ref, self.cfg
+        env.frame[:] = k - 1
+        was = self.sim.diverged.copy()
+        self.sim.step(*env.targets(actions))
+        self.frames += self.sim.n
+        rot, transl = self.sim.object_pose()
+        d = np.linalg.norm(transl - ref.obj_transl[k], axis=1)
+        theta = _angle(rot, np.repeat(ref.obj_rot[k][None], self.sim.n, 0))
+        cost = c.w_pos * d + c.w_rot * theta + c.w_action * np.mean(np.clip(actions, -1, 1) ** 2, axis=1)
+        bad = self.sim.diverged | was | ~np.isfinite(cost)
+        return np.where(bad, c.diverged_cost, cost), np.where(bad, np.inf, d)
+
+
+def plan_residual(sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: PlannerConfig,
+                  progress=None) -> PlanResult:
+    """Plan a residual sequence for `ref` in the copies of `sim` (`cfg.samples` of them; see
+    module). `progress(frames_done, total)` is called after each plan."""
+    if sim.n != cfg.samples:
+        raise ValueError(f"sim.cem: the planning model has {sim.n} copies, the config {cfg.samples} samples")
+    T = ref.n_frames
+    if T < 3:
+        raise ValueError(f"sim.cem: the reference has {T} frames, at least 3 needed")
+    start = time.perf_counter()
+    model = _Model(sim, ref, env_cfg, cfg)
+    A = model.env.num_actions
+    rng = np.random.default_rng(cfg.seed)
+    sim.reset(range(sim.n), ref, [0] * sim.n)
+    actions = np.zeros((T, A))
+    mean = np.zeros((cfg.horizon, A))
+    curve: list[float] = []
+    t = 0
+    while t < T - 1:
+        h = min(cfg.horizon, T - 1 - t)
+        snap = sim.snapshot(0)
+        std = np.full((h, A), cfg.std)
+        best = np.inf
+        for _ in range(cfg.iterations):
+            cand = mean[:h][None] + std[None] * _smooth_noise(rng, cfg.samples, h, A, cfg.knots)
+            cand[0] = mean[:h]
+            cand = np.clip(cand, -1.0, 1.0)
+            sim.restore(snap)
+            cost = np.zeros(cfg.samples)
+            for j in range(h):
+                cost += model.step_cost(cand[:, j], t + 1 + j)[0]
+            elite = np.argsort(cost, kind="stable")[:cfg.elites]
+            best = min(best, float(cost[elite[0]]))
+            mean[:h] = cand[elite].mean(axis=0)
+            std = np.maximum(cand[elite].std(axis=0), cfg.min_std)
+        curve.append(best / h)
+        c = min(cfg.commit, h)
+        sim.restore(snap)
+        for j in range(c):
+            model.step_cost(np.repeat(mean[j][None], sim.n, 0), t + 1 + j)
+        actions[t + 1:t + 1 + c] = mean[:c]
+        mean = np.concatenate([mean[c:], np.zeros((c, A))])
+        t += c
+        if progress is not None:
+            progress(t, T - 1)
+    plan_cost, plan_err = _sequence_cost(model, actions)
+    open_cost, open_err = _sequence_cost(model, np.zeros_like(actions))
+    return PlanResult(actions, plan_cost, open_cost, plan_err, open_err, time.perf_counter() - start,
+                      model.frames, curve)
+
+
+def _sequence_cost(model: _Model, actions: np.ndarray) -> tuple[float, float]:
+    """(cost, mean object distance m) of a whole residual sequence from frame 0, in copy 0."""
+    sim, T = model.sim, len(actions)
+    sim.reset(range(sim.n), model.ref, [0] * sim.n)
+    total, dist = 0.0, []
+    for k in range(1, T):
+        cost, d = model.step_cost(np.repeat(actions[k][None], sim.n, 0), k)
+        total += float(cost[0])
+        dist.append(float(d[0]))
+    return total, float(np.mean(dist)) if dist else 0.0
+
+
+def execute(sim: BatchSim, ref: Reference, actions: np.ndarray, env_cfg: EnvConfig) -> Executed:
+    """Open-loop execution of `ref` plus the residual sequence `actions` (T, 6 + nu) in copy 0
+    of `sim`, from frame 0 (the reference state, the object at `ref.start`)."""
+    if actions.shape[0] != ref.n_frames:
+        raise ValueError(f"execute: {actions.shape[0]} residual frames for a {ref.n_frames}-frame reference")
+    env = ResidualEnv(sim, ref, EnvConfig(**{**vars(env_cfg), "num_envs": sim.n}))
+    env.reset_to(0)
+
+    def drive(k: int):
+        env.frame[:] = k - 1
+        return env.targets(np.repeat(actions[k][None], sim.n, 0))
+
+    return record(sim, 0, ref.n_frames, drive)
+
+
+__all__ = ["PlanResult", "PlannerConfig", "execute", "plan_residual"]
