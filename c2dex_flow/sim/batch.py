@@ -349,7 +349,8 @@ class BatchSim:
         self.state[envs] = snap.state
         self._mocap_pos[envs], self._mocap_quat[envs] = snap.mocap_pos, snap.mocap_quat
         self._tips[envs] = snap.tips
-        self.force[envs], self.n_contacts[envs], self.tip_force[envs] = snap.force, snap.n_contacts, snap.tip_force
+        self.force[envs], self.n_contacts[envs] = snap.force, snap.n_contacts
+        self.tip_force[envs] = snap.tip_force
         self.diverged[envs] = snap.diverged
         if self.stepper == "threads":           # that stepper steps the copies' MjData
             for e in envs:

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .batch import BatchSim, Reference
+from .ppo import tracking_error
 from .replay import Executed, record
 from .rl_env import EnvConfig, ResidualEnv, _angle
 
@@ -76,7 +77,7 @@ class PlannerConfig:
 
 @dataclass
 class PlanResult:
-    actions: np.ndarray                 # (T, 6 + nu): row k is the residual on frame k's targets (row 0 unused)
+    actions: np.ndarray                 # (T, 6 + nu): row k: the residual on frame k's targets (row 0 unused)
     cost: float                         # the plan's cost in the planning model (whole sequence)
     open_loop_cost: float               # the zero residual's, same model
     tracking_error_m: float             # mean object distance to the followed trajectory, plan, in the model
@@ -109,17 +110,23 @@ class _Model:
 
     def step_cost(self, actions: np.ndarray, k: int) -> np.ndarray:
         """Step every copy with `actions` (n, A) to frame k; (n,) cost of the state reached."""
-        env, ref, c = self.env, self.ref, self.cfg
+        env = self.env
         env.frame[:] = k - 1
         was = self.sim.diverged.copy()
         self.sim.step(*env.targets(actions))
         self.frames += self.sim.n
         rot, transl = self.sim.object_pose()
-        d = np.linalg.norm(transl - ref.obj_transl[k], axis=1)
-        theta = _angle(rot, np.repeat(ref.obj_rot[k][None], self.sim.n, 0))
-        cost = c.w_pos * d + c.w_rot * theta + c.w_action * np.mean(np.clip(actions, -1, 1) ** 2, axis=1)
-        bad = self.sim.diverged | was | ~np.isfinite(cost)
-        return np.where(bad, c.diverged_cost, cost), np.where(bad, np.inf, d)
+        return frame_cost(rot, transl, self.ref, k, actions, self.sim.diverged | was, self.cfg)
+
+
+def frame_cost(rot: np.ndarray, transl: np.ndarray, ref: Reference, k: int, actions: np.ndarray,
+               diverged: np.ndarray, cfg: PlannerConfig) -> np.ndarray:
+    """(n,) the planner's cost of objects at (n, 3, 3), (n, 3) in frame k of `ref`, reached with
+    `actions` (n, A); `diverged` (n,) copies cost `cfg.diverged_cost`."""
+    d = np.linalg.norm(transl - ref.obj_transl[k], axis=1)
+    theta = _angle(rot, np.repeat(ref.obj_rot[k][None], len(rot), 0))
+    cost = cfg.w_pos * d + cfg.w_rot * theta + cfg.w_action * np.mean(np.clip(actions, -1, 1) ** 2, axis=1)
+    return np.where(diverged | ~np.isfinite(cost), cfg.diverged_cost, cost)
 
 
 def plan_residual(sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: PlannerConfig,
@@ -152,7 +159,7 @@ def plan_residual(sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: Planne
             sim.restore(snap)
             cost = np.zeros(cfg.samples)
             for j in range(h):
-                cost += model.step_cost(cand[:, j], t + 1 + j)[0]
+                cost += model.step_cost(cand[:, j], t + 1 + j)
             elite = np.argsort(cost, kind="stable")[:cfg.elites]
             best = min(best, float(cost[elite[0]]))
             mean[:h] = cand[elite].mean(axis=0)
@@ -167,22 +174,21 @@ def plan_residual(sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: Planne
         t += c
         if progress is not None:
             progress(t, T - 1)
-    plan_cost, plan_err = _sequence_cost(model, actions)
-    open_cost, open_err = _sequence_cost(model, np.zeros_like(actions))
+    plan_cost, plan_err = _sequence_cost(model, env_cfg, actions)
+    open_cost, open_err = _sequence_cost(model, env_cfg, np.zeros_like(actions))
     return PlanResult(actions, plan_cost, open_cost, plan_err, open_err, time.perf_counter() - start,
                       model.frames, curve)
 
 
-def _sequence_cost(model: _Model, actions: np.ndarray) -> tuple[float, float]:
-    """(cost, mean object distance m) of a whole residual sequence from frame 0, in copy 0."""
-    sim, T = model.sim, len(actions)
-    sim.reset(range(sim.n), model.ref, [0] * sim.n)
-    total, dist = 0.0, []
-    for k in range(1, T):
-        cost, d = model.step_cost(np.repeat(actions[k][None], sim.n, 0), k)
-        total += float(cost[0])
-        dist.append(float(d[0]))
-    return total, float(np.mean(dist)) if dist else 0.0
+def _sequence_cost(model: _Model, env_cfg: EnvConfig, actions: np.ndarray) -> tuple[float, float]:
+    """(cost, `tracking_error`) of a whole residual sequence executed from frame 0 in the model."""
+    ex = execute(model.sim, model.ref, actions, env_cfg)
+    model.frames += model.sim.n * (len(actions) - 1)
+    frames = np.arange(1, ex.n_frames)
+    bad = ~np.isfinite(ex.obj_transl[1:]).all(axis=1)
+    cost = sum(float(frame_cost(ex.obj_rot[[k]], ex.obj_transl[[k]], model.ref, k, actions[[k]],
+                                bad[[k - 1]], model.cfg)[0]) for k in frames)
+    return cost, tracking_error(ex, model.ref)
 
 
 def execute(sim: BatchSim, ref: Reference, actions: np.ndarray, env_cfg: EnvConfig) -> Executed:
