@@ -36,6 +36,7 @@ import mujoco
 import numpy as np
 
 from c2dex_flow.robot.builtin import asset_path
+from c2dex_flow.robot.loader import load_robot_hand
 from c2dex_flow.robot.transforms import invert, matrix_quat_wxyz, xyz_rpy
 
 from .collision import close_pairs
@@ -98,8 +99,6 @@ def mirror_q(q: tuple[float, ...] | np.ndarray) -> np.ndarray:
 
 def hand_mount(side: str) -> np.ndarray:
     """4×4 wrist yaw link → the Inspire hand's `base` frame."""
-    from c2dex_flow.robot import load_robot_hand
-
     hand = load_robot_hand("inspire", side=side)
     joint = next(j for j in hand.description.joints if j.child == "hand_base_link")
     return HAND_BASE_LINK_MOUNT[side] @ invert(joint.origin)
@@ -108,8 +107,6 @@ def hand_mount(side: str) -> np.ndarray:
 def build_g1_spec(config: G1Config, for_ik: bool) -> mujoco.MjSpec:
     """The G1 upper body MjSpec with Inspire hands (bodies `<side>_hand_base`, names prefixed
     `<side>_hand_`), neighbour exclusions, and with `for_ik` a parked table box."""
-    from c2dex_flow.robot import load_robot_hand
-
     spec = mujoco.MjSpec.from_file(str(asset_path(ASSET)))
     if config.waist == "locked":
         for name in WAIST_JOINTS:

@@ -4,13 +4,16 @@ Input: targets (T, 4, 4), poses of the hand's `base` frame in the robot base fra
 pelvis; `placement.py` turns a demonstration into that), at `fps` frames per second.
 
 Per frame: damped least squares (`solver.solve`) from the previous frame's solution, inside
-the position limits, with the contacts nearer than `safety_distance` pushed apart (rows of
-n·(J₂ − J₁) dq = safety − d, from MuJoCo's contacts); the first frame tries `seeds` starts
-and keeps the best. Velocity limits: if the solution moves some joint faster than its limit
-allows in 1/fps, the frame is marked `velocity_limited` (with `speed_ratio`, the needed speed
-over the limit) and solved again inside the box that the velocity limits leave around the
-previous frame — the output never exceeds a limit, and its pose errors are those of the
-velocity-feasible angles, so a frame that had to be held back reports the error it carries.
+the position limits, with the relevant contacts nearer than `safety_distance` pushed apart in
+the null space of the pose (rows n·(J₂ − J₁) dq = safety − d from MuJoCo's contacts: the
+redundancy clears what it can, the rest is reported); the first frame tries `seeds` starts
+and keeps the best converged one that is clear of contacts.
+
+Velocity limits: if the solution moves some joint faster than its limit allows in 1/fps,
+the frame is marked `velocity_limited` (with `speed_ratio`, the needed speed over the limit)
+and solved again inside the box that the velocity limits leave around the previous frame —
+the output never exceeds a limit, and its pose errors are those of the velocity-feasible
+angles, so a frame that had to be held back reports the error it carries.
 `required_time_scale` = the largest speed ratio: slowing the demonstration by that factor
 would have removed every velocity clamp.
 
@@ -70,6 +73,14 @@ class ArmTrajectory:
     within_limits: np.ndarray
     ok: np.ndarray
     iterations: np.ndarray
+
+    FRAME_FIELDS = ("q", "pos_err", "rot_err_deg", "pos_margin", "vel_margin", "speed_ratio",
+                    "velocity_limited", "min_distance", "collision", "reachable", "within_limits", "ok",
+                    "iterations")
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The per-frame arrays by name (`q` is (T, n)), for a table writer."""
+        return {name: getattr(self, name) for name in self.FRAME_FIELDS}
 
     @property
     def executable(self) -> bool:

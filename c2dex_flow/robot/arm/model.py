@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from c2dex_flow.robot.transforms import matrix_quat_wxyz
+
 from .chain import ChainPoses, KinematicChain
 from .collision import Contact, query
 from .errors import ArmInputError
@@ -144,8 +146,6 @@ class ArmModel:
     def attach(self, scene: mujoco.MjSpec, pose: np.ndarray | None = None, prefix: str = "g1/"):
         """Attach the robot into `scene` at `pose` (4, 4: base frame in the scene's world);
         names get `prefix`. Returns the attached base body."""
-        from c2dex_flow.robot.transforms import matrix_quat_wxyz
-
         tf = np.eye(4) if pose is None else np.asarray(pose, dtype=np.float64)
         frame = scene.worldbody.add_frame(pos=tf[:3, 3], quat=matrix_quat_wxyz(tf[:3, :3]))
         spec = self.spec()
