@@ -76,6 +76,7 @@ def test_limits_and_frames_are_the_source_numbers(arms):
     sp = _mujoco_pose(right, np.zeros(7), "right_shoulder_pitch_link")
     assert np.allclose(sp[:3, 3], [0.0039563 - 0.0039635, -0.10021, 0.035 + 0.019 + 0.23778], atol=1e-9)
     assert right.base_height == pytest.approx(0.793)
+    assert load_g1_arm("right", config=G1Config(waist="free")).n == 10
     half = G1Config(velocity_scale=0.5)
     assert load_g1_arm("right", config=half).velocity.tolist() == [18.5] * 5 + [11, 11]
 

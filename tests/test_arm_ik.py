@@ -47,15 +47,23 @@ def test_out_of_reach_is_reported_without_diverging(arm):
     assert result.within_limits.all()
 
 
-def _path(arm, amplitude: float, hz: float, frames: int) -> np.ndarray:
+def _joint_path(arm, amplitude: float, hz: float, frames: int) -> np.ndarray:
     t = np.arange(frames) / FPS
     q = arm.rest + amplitude * np.sin(2 * np.pi * hz * t[:, None] + np.arange(arm.n))
-    return arm.fk(np.clip(q, arm.lower, arm.upper))
+    return np.clip(q, arm.lower, arm.upper)
 
 
-def test_a_slow_path_is_executable(arm):
-    result = solve_trajectory(arm, _path(arm, 0.3, 0.3, 45), FPS)
+def _path(arm, amplitude: float, hz: float, frames: int) -> np.ndarray:
+    return arm.fk(_joint_path(arm, amplitude, hz, frames))
+
+
+def test_a_slow_path_is_executable_and_smooth(arm):
+    made = _joint_path(arm, 0.3, 0.3, 45)
+    result = solve_trajectory(arm, arm.fk(made), FPS)
     assert result.executable, result.summary()
+    # warm starts keep to one branch: steps and accelerations of the order of the made path's
+    assert np.abs(np.diff(result.q, axis=0)).max() < 2 * np.abs(np.diff(made, axis=0)).max()
+    assert np.abs(np.diff(result.q, 2, axis=0)).max() < 0.02
     assert not result.velocity_limited.any()
     assert result.pos_err.max() < 1e-3
     assert result.required_time_scale == 1.0

@@ -29,7 +29,7 @@ position with the waist at zero, a different torso pitch pivot height (9 mm).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 
 import mujoco
@@ -147,14 +147,15 @@ def _ancestors(model: mujoco.MjModel, body: int) -> list[int]:
     return out
 
 
-def load_g1_arm(side: str, waist: str = "locked", config: G1Config | None = None) -> ArmModel:
+def load_g1_arm(side: str, waist: str | None = None, config: G1Config | None = None) -> ArmModel:
     """The G1's `side` arm ("left"/"right") with its Inspire, `waist` "locked" or "free"
-    (overrides `config.waist`). Joint order: the seven arm joints shoulder → wrist, then (free
-    waist) waist yaw, roll, pitch."""
+    (default: `config.waist`, "locked"). Joint order: the seven arm joints shoulder → wrist,
+    then (free waist) waist yaw, roll, pitch."""
     check_choice("side", side, SIDES)
-    check_choice("waist", waist, WAIST_MODES)
     config = G1Config() if config is None else config
-    config = G1Config(**{**config.__dict__, "waist": waist})
+    if waist is not None:
+        config = replace(config, waist=waist)
+    check_choice("waist", config.waist, WAIST_MODES)
     for hand_side in config.hands:
         check_choice("G1Config.hands entry", hand_side, SIDES)
     if side not in config.hands:
