@@ -90,6 +90,13 @@ def test_hand_mount_is_unitree_dfq(arms, side, rpy, palm_y):
     wrist = _mujoco_pose(arm, q, f"{side}_wrist_yaw_link")
     hbl = _mujoco_pose(arm, q, f"{side}_hand_hand_base_link")
     assert np.abs(invert(wrist) @ hbl - xyz_rpy((0.0415, 0, 0), rpy)).max() < 1e-9
+    # our hand_base_link is Unitree's CAD frame on both sides: their thumb and index origins
+    # (DFQ_{side}_hand.urdf: z −0.02045 / −0.032268 on the right, + on the left)
+    sign = 1.0 if side == "left" else -1.0
+    for link, origin in (("thumb_proximal_base", (-0.01696, -0.0691, 0.02045 * sign)),
+                         ("index_proximal", (0.00028533, -0.13653, 0.032268 * sign))):
+        child = _mujoco_pose(arm, q, f"{side}_hand_{link}")
+        assert np.allclose((invert(hbl) @ child)[:3, 3], origin, atol=1e-7)
     base_in_wrist = invert(wrist) @ arm.fk(q)
     assert np.allclose(base_in_wrist[:3, 2], [1, 0, 0], atol=1e-9)  # fingers along wrist +x
     assert np.allclose(base_in_wrist[:3, 0], [0, palm_y, 0], atol=1e-9)  # out of the palm: inwards

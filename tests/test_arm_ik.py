@@ -9,7 +9,7 @@ import pytest
 
 from c2dex_flow.robot.arm import ArmInputError, Table, load_g1_arm
 from c2dex_flow.robot.arm.ik import ArmIKConfig, solve_trajectory
-from c2dex_flow.robot.arm.placement import PlacementConfig, place_demonstration
+from c2dex_flow.robot.arm.placement import Placement, PlacementConfig, place_demonstration
 
 FPS = 30.0
 
@@ -133,7 +133,7 @@ def test_placement_is_deterministic_and_inside_the_ranges(arm):
     assert first.table.top_z == pytest.approx(first.table_height - arm.base_height)
     assert np.allclose(placed[:3, :3] @ np.linalg.inv(obj[:3, :3])[:, 2], [0, 0, 1])  # yaw only
     assert first.reachable_fraction == 1.0
-    json.dumps(first.to_dict())
+    assert Placement.from_dict(json.loads(json.dumps(first.to_dict()))) == first
     result = solve_trajectory(arm, first.apply(wrist), FPS, table=first.table)
     assert result.executable, result.summary()
 

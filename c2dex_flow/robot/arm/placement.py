@@ -87,6 +87,22 @@ class Placement:
         out["matrix"] = self.matrix().tolist()
         return out
 
+    @classmethod
+    def from_dict(cls, data: dict) -> Placement:
+        """The inverse of `to_dict` (its `matrix` is derived, not read)."""
+        try:
+            table = data["table"]
+            return cls(yaw=float(data["yaw"]), translation=tuple(map(float, data["translation"])),
+                       table_height=float(data["table_height"]),
+                       table=Table(top_z=float(table["top_z"]), front_x=float(table["front_x"]),
+                                   size=tuple(map(float, table["size"])), centre_y=float(table["centre_y"])),
+                       object_position=tuple(map(float, data["object_position"])),
+                       reachable_fraction=float(data["reachable_fraction"]),
+                       mean_limit_margin=float(data["mean_limit_margin"]),
+                       frames=tuple(int(f) for f in data["frames"]), candidates=int(data["candidates"]))
+        except (KeyError, TypeError, ValueError) as err:
+            raise ArmInputError(f"placement record: missing or malformed field ({err})") from None
+
 
 def _motion(yaw: np.ndarray, trans: np.ndarray) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
