@@ -124,10 +124,9 @@ def solve_trajectory(arm: ArmModel, targets: np.ndarray, fps: float, config: Arm
     for t in range(n_frames):
         target = targets[t:t + 1]
         if t == 0:
-            sol = _first_frame(arm, target, cfg, q_start)
-            q0 = sol.q
-            sol = solve(arm.chain, target, q0, arm.lower, arm.upper, arm.rest, cfg.solve, extra)
-            iters[t] = sol.iters[0]
+            start = _first_frame(arm, target, cfg, q_start)
+            sol = solve(arm.chain, target, start.q, arm.lower, arm.upper, arm.rest, cfg.solve, extra)
+            iters[t] = start.iters[0] + sol.iters[0]  # the chosen start's, then the push's
             out_q[t] = sol.q[0]
             continue
         prev = out_q[t - 1][None]

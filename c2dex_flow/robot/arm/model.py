@@ -93,7 +93,7 @@ class ArmModel:
         return self.chain.fk(self.check_q(q))
 
     def poses(self, q: np.ndarray) -> ChainPoses:
-        """(B, n) → the chain's poses (tip, bodies, joint axes and anchors), for Jacobians."""
+        """(B, n) → the chain's poses (tip, joint axes and anchors), for Jacobians."""
         return self.chain.poses(q)
 
     def qpos(self, q: np.ndarray) -> np.ndarray:
