@@ -46,7 +46,7 @@ from c2dex_flow.sim.grip import (
     plan_grasp,
     reconstructed_mass,
 )
-from c2dex_flow.sim.plan import PlannerConfig, execute, plan_residual
+from c2dex_flow.sim.plan import PlannerConfig, execute, plan_residual, plan_with_feedback
 from c2dex_flow.sim.ppo import PPOConfig, rollout, select_execution, tracking_error, train_residual
 from c2dex_flow.sim.rl_env import EnvConfig
 from c2dex_flow.sim.scene import SceneConfig, build_scene
@@ -211,17 +211,22 @@ def _plan(ctx, oracle: bool) -> None:
         ctx, traj, scene, gt.object.poses[0], gt.gravity)
     with torch_threads(1):
         sim = BatchSim(plan_model, plan_index, traj.fps, n=cem.samples, threads=cem.threads, cfg=scene)
+        world = BatchSim(model, index, traj.fps, n=1, cfg=scene)
         try:
-            result = plan_residual(sim, ref, env_cfg, cem)
+            if cem.feedback:   # re-planned from the executed state: what ran is the execution
+                ex, result = plan_with_feedback(sim, world, ref, env_cfg, cem)
+            else:
+                result = plan_residual(sim, ref, env_cfg, cem)
         finally:
             sim.close()
         actions = result.actions
         ctx.out.info["model_tracking_error_m"] = {"refined": result.tracking_error_m,
                                                   "open_loop": result.open_loop_tracking_error_m}
         ctx.out.info["selected"] = "refined"
-        if ctx.params["sim.select"] and result.open_loop_cost < result.cost:   # the model decides
-            actions, ctx.out.info["selected"] = np.zeros_like(actions), "open_loop"
-        ex = execute(BatchSim(model, index, traj.fps, n=1, cfg=scene), ref, actions, env_cfg)
+        if not cem.feedback:
+            if ctx.params["sim.select"] and result.open_loop_cost < result.cost:   # the model decides
+                actions, ctx.out.info["selected"] = np.zeros_like(actions), "open_loop"
+            ex = execute(world, ref, actions, env_cfg)
     np.save(ctx.out.path("residual.npy"), actions)
     _curve_png(ctx.out.path("curve.png"), result.curve, "plan (every commit frames)", "best cost per frame")
     ctx.out.info.update({"refiner": "cem", "curve": [round(float(v), 4) for v in result.curve],

@@ -75,3 +75,20 @@ def test_bad_settings_are_named_at_once():
         model, index = build_scene(model_hand, cube(), obj[0], g, SceneConfig(table=False))
         sim = BatchSim(model, index, FPS, n=3)
         plan_residual(sim, make_reference(traj, index, obj), ENV, pass_through)
+
+
+def test_feedback_in_the_model_itself_is_the_open_loop_plan(scene):
+    """Re-planning from the executed state changes nothing where the world is the model (the
+    oracle's case); the world's execution is what the planner predicted."""
+    from c2dex_flow.sim.plan import plan_with_feedback
+
+    model, index, ref = scene
+    sim = BatchSim(model, index, FPS, n=CFG.samples, threads=CFG.threads)
+    try:
+        ex, result = plan_with_feedback(sim, BatchSim(model, index, FPS, n=1), ref, ENV, CFG)
+    finally:
+        sim.close()
+    open_loop = _plan(scene)
+    assert np.allclose(result.actions, open_loop.actions, atol=1e-12)
+    assert ex.valid and tracking_error(ex, ref) == pytest.approx(open_loop.tracking_error_m, abs=1e-6)
+    assert result.tracking_error_m == pytest.approx(open_loop.tracking_error_m, abs=1e-6)

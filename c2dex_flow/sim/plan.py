@@ -21,7 +21,12 @@ plan, from the committed state at frame t:
   state; the rest of the mean, shifted, warm-starts the next plan.
 
 The result is an open-loop residual sequence (T, 6 + nu): the execution replays it
-(`execute`) from frame 0 like `replay`, so it is judged exactly like replay and PPO. The
+(`execute`) from frame 0 like `replay`, so it is judged exactly like replay and PPO. With
+`feedback` (`plan_with_feedback`) the planner is a model-predictive controller instead: the
+executing scene runs each plan's first `commit` frames and the next plan starts from the state
+it reached (object pose and velocity, as a tracker and the encoders would report them), so a
+model that is wrong about the object (a perceived mesh, an estimated mass) is corrected every
+`commit` frames, as PPO's policy is by its observations. The
 model it plans in is the caller's choice; `rl_refine` plans in a scene built from the
 *perceived* object (its convex parts at the reconstructed density) for a method, the true
 scene only for the `oracle` calibration row (perfect perception). Deterministic for a seed.
@@ -58,6 +63,7 @@ class PlannerConfig:
                                 # where every sample costs the same)
     diverged_cost: float = 1e3  # per frame left after a copy diverged
     threads: int = 2
+    feedback: bool = False      # re-plan from the executed state (plan_with_feedback), else open loop
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -129,15 +135,44 @@ def frame_cost(rot: np.ndarray, transl: np.ndarray, ref: Reference, k: int, acti
     return np.where(diverged | ~np.isfinite(cost), cfg.diverged_cost, cost)
 
 
+def _improve(model: _Model, snap, mean: np.ndarray, t: int, h: int, rng: np.random.Generator
+             ) -> tuple[np.ndarray, float]:
+    """CEM on the first `h` frames of `mean` (horizon, A) from the state `snap` at frame t:
+    (the new mean, the best sample's cost per frame)."""
+    cfg, sim = model.cfg, model.sim
+    A = mean.shape[1]
+    mean = mean.copy()
+    std = np.full((h, A), cfg.std)
+    best = np.inf
+    for _ in range(cfg.iterations):
+        cand = mean[:h][None] + std[None] * _smooth_noise(rng, cfg.samples, h, A, cfg.knots)
+        cand[0] = mean[:h]
+        cand = np.clip(cand, -1.0, 1.0)
+        sim.restore(snap)
+        cost = np.zeros(cfg.samples)
+        for j in range(h):
+            cost += model.step_cost(cand[:, j], t + 1 + j)
+        elite = np.argsort(cost, kind="stable")[:cfg.elites]
+        best = min(best, float(cost[elite[0]]))
+        mean[:h] = cand[elite].mean(axis=0)
+        std = np.maximum(cand[elite].std(axis=0), cfg.min_std)
+    return mean, best / h
+
+
+def _check(sim: BatchSim, ref: Reference, cfg: PlannerConfig) -> None:
+    if sim.n != cfg.samples:
+        raise ValueError(f"sim.cem: the planning model has {sim.n} copies, the config {cfg.samples} samples")
+    if ref.n_frames < 3:
+        raise ValueError(f"sim.cem: the reference has {ref.n_frames} frames, at least 3 needed")
+
+
 def plan_residual(sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: PlannerConfig,
                   progress=None) -> PlanResult:
     """Plan a residual sequence for `ref` in the copies of `sim` (`cfg.samples` of them; see
-    module). `progress(frames_done, total)` is called after each plan."""
-    if sim.n != cfg.samples:
-        raise ValueError(f"sim.cem: the planning model has {sim.n} copies, the config {cfg.samples} samples")
+    module), open loop: each plan starts from the model's own prediction of the state.
+    `progress(frames_done, total)` is called after each plan."""
+    _check(sim, ref, cfg)
     T = ref.n_frames
-    if T < 3:
-        raise ValueError(f"sim.cem: the reference has {T} frames, at least 3 needed")
     start = time.perf_counter()
     model = _Model(sim, ref, env_cfg, cfg)
     A = model.env.num_actions
@@ -150,21 +185,8 @@ def plan_residual(sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: Planne
     while t < T - 1:
         h = min(cfg.horizon, T - 1 - t)
         snap = sim.snapshot(0)
-        std = np.full((h, A), cfg.std)
-        best = np.inf
-        for _ in range(cfg.iterations):
-            cand = mean[:h][None] + std[None] * _smooth_noise(rng, cfg.samples, h, A, cfg.knots)
-            cand[0] = mean[:h]
-            cand = np.clip(cand, -1.0, 1.0)
-            sim.restore(snap)
-            cost = np.zeros(cfg.samples)
-            for j in range(h):
-                cost += model.step_cost(cand[:, j], t + 1 + j)
-            elite = np.argsort(cost, kind="stable")[:cfg.elites]
-            best = min(best, float(cost[elite[0]]))
-            mean[:h] = cand[elite].mean(axis=0)
-            std = np.maximum(cand[elite].std(axis=0), cfg.min_std)
-        curve.append(best / h)
+        mean, best = _improve(model, snap, mean, t, h, rng)
+        curve.append(best)
         c = min(cfg.commit, h)
         sim.restore(snap)
         for j in range(c):
@@ -178,6 +200,53 @@ def plan_residual(sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: Planne
     open_cost, open_err = _sequence_cost(model, env_cfg, np.zeros_like(actions))
     return PlanResult(actions, plan_cost, open_cost, plan_err, open_err, time.perf_counter() - start,
                       model.frames, curve)
+
+
+def plan_with_feedback(sim: BatchSim, world: BatchSim, ref: Reference, env_cfg: EnvConfig,
+                       cfg: PlannerConfig, progress=None) -> tuple[Executed, PlanResult]:
+    """Model-predictive execution (`sim.cem.feedback`): copy 0 of `world` executes `ref` plus
+    the plan, and every plan starts from the state `world` reached (the object's pose and
+    velocity as a tracker would report them, the hand's as its encoders), copied into the
+    planning model `sim`. The two must be the same scene structure (the object's geometry,
+    mass and the table may differ). Returns the world's execution and the plan record (its
+    `cost`/`tracking_error_m` are the world's; the open-loop fields are the model's zero
+    residual)."""
+    _check(sim, ref, cfg)
+    if sim.state.shape[1] != world.state.shape[1]:
+        raise ValueError(f"sim.cem: the planning model's state has {sim.state.shape[1]} entries, "
+                         f"the executing scene's {world.state.shape[1]}: not the same scene structure")
+    T = ref.n_frames
+    start = time.perf_counter()
+    model = _Model(sim, ref, env_cfg, cfg)
+    A = model.env.num_actions
+    rng = np.random.default_rng(cfg.seed)
+    env = ResidualEnv(world, ref, EnvConfig(**{**vars(env_cfg), "num_envs": world.n}))
+    env.reset_to(0)
+    actions = np.zeros((T, A))
+    mean = np.zeros((cfg.horizon, A))
+    curve: list[float] = []
+
+    def drive(k: int):
+        nonlocal mean
+        t = k - 1
+        if t % cfg.commit == 0:               # a new plan from where the world is
+            if t:
+                mean = np.concatenate([mean[cfg.commit:], np.zeros((cfg.commit, A))])
+            h = min(cfg.horizon, T - 1 - t)
+            mean, best = _improve(model, world.snapshot(0), mean, t, h, rng)
+            curve.append(best)
+            if progress is not None:
+                progress(t, T - 1)
+        actions[k] = mean[t % cfg.commit]
+        env.frame[:] = t
+        return env.targets(np.repeat(actions[k][None], world.n, 0))
+
+    ex = record(world, 0, T, drive)
+    costs = [float(frame_cost(ex.obj_rot[[k]], ex.obj_transl[[k]], ref, k, actions[[k]],
+                              ~np.isfinite(ex.obj_transl[[k]]).all(axis=1), cfg)[0]) for k in range(1, T)]
+    open_cost, open_err = _sequence_cost(model, env_cfg, np.zeros_like(actions))
+    return ex, PlanResult(actions, float(sum(costs)), open_cost, tracking_error(ex, ref), open_err,
+                          time.perf_counter() - start, model.frames, curve)
 
 
 def _sequence_cost(model: _Model, env_cfg: EnvConfig, actions: np.ndarray) -> tuple[float, float]:
@@ -206,4 +275,4 @@ def execute(sim: BatchSim, ref: Reference, actions: np.ndarray, env_cfg: EnvConf
     return record(sim, 0, ref.n_frames, drive)
 
 
-__all__ = ["PlanResult", "PlannerConfig", "execute", "plan_residual"]
+__all__ = ["PlanResult", "PlannerConfig", "execute", "frame_cost", "plan_residual", "plan_with_feedback"]
