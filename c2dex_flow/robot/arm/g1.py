@@ -29,6 +29,7 @@ position with the waist at zero, a different torso pitch pivot height (9 mm).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from functools import partial
 
@@ -104,15 +105,20 @@ def hand_mount(side: str) -> np.ndarray:
     return HAND_BASE_LINK_MOUNT[side] @ invert(joint.origin)
 
 
-def build_g1_spec(config: G1Config, for_ik: bool) -> mujoco.MjSpec:
+def build_g1_spec(config: G1Config, for_ik: bool, hand_xml: Mapping[str, str] | None = None) -> mujoco.MjSpec:
     """The G1 upper body MjSpec with Inspire hands (bodies `<side>_hand_base`, names prefixed
-    `<side>_hand_`), neighbour exclusions, and with `for_ik` a parked table box."""
+    `<side>_hand_`), neighbour exclusions, and with `for_ik` a parked table box. `hand_xml`:
+    side → the MJCF text of that side's hand (a fixed-root Inspire whose root body is `base`,
+    e.g. a simulation scene's, with its servos and collision geometry) instead of the plain
+    `RobotHand.mjcf()`."""
     spec = mujoco.MjSpec.from_file(str(asset_path(ASSET)))
     if config.waist == "locked":
         for name in WAIST_JOINTS:
             spec.delete(spec.joint(name))
+    hand_xml = dict(hand_xml or {})
     for side in config.hands:
-        hand = mujoco.MjSpec.from_string(load_robot_hand("inspire", side=side).mjcf())
+        xml = hand_xml.get(side) or load_robot_hand("inspire", side=side).mjcf()
+        hand = mujoco.MjSpec.from_string(xml)
         mount = hand_mount(side)
         frame = spec.body(f"{side}_wrist_yaw_link").add_frame(
             pos=mount[:3, 3], quat=matrix_quat_wxyz(mount[:3, :3]))

@@ -138,10 +138,11 @@ class ArmModel:
 
     # ---- scenes -------------------------------------------------------------------------
 
-    def spec(self) -> mujoco.MjSpec:
+    def spec(self, **options) -> mujoco.MjSpec:
         """A fresh MjSpec of the robot (base, torso, arms, hands) without the IK's margins and
-        table: the base body is the root; attach it into a scene with `attach`."""
-        return self._spec_builder(False)
+        table: the base body is the root; attach it into a scene with `attach`. `options` go to
+        the robot's spec builder (the G1's: `hand_xml`, a simulation's hand per side)."""
+        return self._spec_builder(False, **options)
 
     def attach(self, scene: mujoco.MjSpec, pose: np.ndarray | None = None, prefix: str = "g1/"):
         """Attach the robot into `scene` at `pose` (4, 4: base frame in the scene's world);
