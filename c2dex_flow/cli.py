@@ -109,7 +109,11 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("--storage", choices=["sqlite3", "mcap"], default="sqlite3",
                         help="rosbag2 storage plugin")
     export.add_argument("--out", required=True, help="output path (a bag folder, or a .csv/.npz file)")
-    export.add_argument("--force", action="store_true", help="replace an existing output")
+    export.add_argument("--force", action="store_true", help="replace an existing output (and, with "
+                        "--robot, export an arm trajectory that is not executable)")
+    export.add_argument("--robot", choices=["g1"], default=None,
+                        help="add the arm carrying the hand (arm_ik's joints on <namespace>/g1/joint_states; "
+                        "refused where arm_ik found it not executable, unless --force)")
     export.add_argument("--side", choices=["right", "left"], default=None,
                         help="the hand (default: the trajectory's; it must agree)")
     export.add_argument("--mount", default="none", metavar="none|g1|'X Y Z R P Y'",
@@ -444,6 +448,8 @@ def cmd_export(args) -> int:
         raise PipelineError(f"dataset '{dataset}': unknown sequence '{args.seq}'")
     tasks = {"executed": ["rl_refine", "retarget_solve"], "commanded": ["replay", "retarget_solve"],
              "retargeted": ["retarget_solve", "hoi_solve"]}[args.stage]
+    if args.robot:
+        tasks = [*tasks, "arm_ik"]
     arts = _done_artifacts(session, dataset, args.seq, variants[0], tasks)
     session.close()
     options = dict(format=args.format, storage=args.storage, side=args.side, world_frame=args.world_frame,
@@ -451,12 +457,13 @@ def cmd_export(args) -> int:
                    start_ns=_start_ns(args.start_time), joint_prefix=args.joint_prefix,
                    hardware=args.hardware, force=args.force)
     info = {"dataset": dataset, "seq": args.seq, "variant": variants[0]}
-    print(_export(args.stage, arts, args.out, options, info))
+    print(_export(args.stage, arts, args.out, options, info, robot=args.robot))
     return 0
 
 
-def _export(stage: str, arts: dict, out: str, options: dict, info: dict) -> str:
-    """Read the stage's artifacts and write the export (library calls only)."""
+def _export(stage: str, arts: dict, out: str, options: dict, info: dict, robot: str | None = None) -> str:
+    """Read the stage's artifacts and write the export (library calls only); `robot`: add the
+    arm joint trajectory of `arts["arm_ik"]` (refused where not executable, unless `force`)."""
     import torch
 
     from .export import (
@@ -466,10 +473,13 @@ def _export(stage: str, arts: dict, out: str, options: dict, info: dict) -> str:
         from_commanded,
         from_executed,
         from_retargeted,
+        refuse_arm,
         refuse_failed,
+        with_arm,
         write_export,
     )
     from .flow.errors import DamagedArtifact
+    from .io.arm_traj import read_arm_traj
     from .io.errors import FormatError
     from .io.executed import read_commands, read_executed
     from .io.hoi import read_hoi
@@ -480,6 +490,11 @@ def _export(stage: str, arts: dict, out: str, options: dict, info: dict) -> str:
         opts = ExportOptions(**options).check()   # the request's one check, before reading anything
         target = check_output(out, opts)
         traj = read_robot_traj(arts["retarget_solve"])
+        arm = None
+        if robot:   # before the stage's own reading: a refusal costs nothing
+            arm_source = str(arts["arm_ik"].file("arm_q.parquet"))
+            arm = read_arm_traj(arts["arm_ik"])
+            refuse_arm(arm, opts.force, arm_source)
         if stage == "executed":
             source = str(arts["rl_refine"].file("executed.parquet"))
             ex = read_executed(arts["rl_refine"])
@@ -494,6 +509,8 @@ def _export(stage: str, arts: dict, out: str, options: dict, info: dict) -> str:
             source = str(arts["retarget_solve"].file("robot.parquet"))
             obj = read_hoi(arts["hoi_solve"]).object.poses
             data = from_retargeted(traj, obj, source)
+        if arm is not None:
+            data = with_arm(data, arm, opts.force, arm_source)
         return str(write_export(data, target, opts, info))
     except (ExportError, FormatError, DamagedArtifact) as exc:
         raise PipelineError(str(exc).splitlines()[0]) from None

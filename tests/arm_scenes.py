@@ -46,3 +46,29 @@ def placed_palm_carry(T: int = 60, height: float = 0.10) -> PlacedCarry:
     world_to_robot = placement.matrix() @ align
     result = solve_trajectory(arm, world_to_robot @ wrist, FPS, table=placement.table)
     return PlacedCarry(hand, traj, obj, g, arm, placement, world_to_robot, result)
+
+
+def arm_result(T: int, fps: float, reachable: bool = True):
+    """A real `ArmTrajectory` of T frames: a slow reachable joint path's FK solved again, or the
+    same targets 2 m away (not executable)."""
+    arm = load_g1_arm("right")
+    t = np.arange(T) / fps
+    q = arm.rest + 0.05 * np.sin(2 * np.pi * 0.5 * t[:, None] + np.arange(arm.n))
+    q = np.clip(q, arm.lower, arm.upper)
+    targets = arm.fk(q)
+    if not reachable:
+        targets[:, 0, 3] += 2.0
+    return arm, solve_trajectory(arm, targets, fps)
+
+
+def stub_arm_ik(ctx):
+    """An `arm_ik` artifact for the export tests: executable for even sequences, not for odd."""
+    import export_data
+
+    from c2dex_flow.io.arm_traj import ArmJointTrajectory, write_arm_traj
+
+    seed = int(ctx.source.files["value"].read_text())
+    arm, result = arm_result(9, export_data.FPS, reachable=seed % 2 == 0)
+    write_arm_traj(ctx.out, ArmJointTrajectory("g1", "right", arm.joint_names, result.q, export_data.FPS,
+                                               result.executable), result)
+    ctx.out.info["executable"] = result.executable

@@ -17,7 +17,9 @@ from .trajectory import (
     from_commanded,
     from_executed,
     from_retargeted,
+    refuse_arm,
     refuse_failed,
+    with_arm,
 )
 
 __all__ = [
@@ -36,7 +38,9 @@ __all__ = [
     "from_retargeted",
     "mount_transform",
     "prepare",
+    "refuse_arm",
     "refuse_failed",
     "ros_quaternions",
+    "with_arm",
     "write_export",
 ]

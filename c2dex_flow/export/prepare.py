@@ -71,6 +71,8 @@ class Prepared:
     wrist_frame: str
     topics: dict[str, str]              # role → topic
     meta: dict[str, str] = field(default_factory=dict)
+    arm_names: list[str] | None = None  # the arm's joints (`with_arm`), topic role "arm"
+    arm_q: np.ndarray | None = None     # (T, n) rad
 
     @property
     def n_frames(self) -> int:
@@ -114,11 +116,16 @@ def prepare(traj: ExportTrajectory, options: ExportOptions, info: dict[str, str]
         topics["hardware"] = options.topic("inspire/cmd")
     if traj.has_object:
         topics["object"] = options.topic("object_pose")
+    if traj.has_arm:
+        topics["arm"] = options.topic(f"{traj.arm_robot}/joint_states")
     wrist_frame = options.wrist_frame or wrist_link_name(options.mount, side)
     meta = {"stage": traj.stage, "source": traj.source, "hand": traj.hand, "side": side,
             "fps": repr(float(traj.fps)), "frames": str(traj.n_frames), "world_frame": options.world_frame,
             "wrist_frame": wrist_frame, "mount": _mount_text(options.mount),
             "start_ns": str(int(options.start_ns))}
+    if traj.has_arm:
+        meta["arm_robot"] = traj.arm_robot
+        meta["arm_joints"] = ",".join(traj.arm_names)
     if cmd_names is not None:
         meta["hardware_motor_ids"] = ",".join(map(str, inspire_hw.motor_ids(side)))
     meta.update(info or {})
@@ -126,7 +133,9 @@ def prepare(traj: ExportTrajectory, options: ExportOptions, info: dict[str, str]
                     traj.q.copy(), wrist_pos, ros_quaternions(wrist_rot),
                     traj.obj_transl.copy() if traj.has_object else None,
                     ros_quaternions(traj.obj_rot) if traj.has_object else None,
-                    cmd_names, cmd, options.world_frame, wrist_frame, topics, meta)
+                    cmd_names, cmd, options.world_frame, wrist_frame, topics, meta,
+                    list(traj.arm_names) if traj.has_arm else None,
+                    traj.arm_q.copy() if traj.has_arm else None)
 
 
 def _mount_text(mount: str | Sequence[float]) -> str:

@@ -7,7 +7,9 @@ time (header stamp = bag time stamp):
 - `<ns>/inspire/cmd`   sensor_msgs/msg/JointState: the Inspire's 6 motors in hardware order,
                        position = the [0, 1] command (1 open, 0 closed);
 - `<ns>/wrist_pose`    geometry_msgs/msg/PoseStamped in the world frame;
-- `<ns>/object_pose`   geometry_msgs/msg/PoseStamped in the world frame.
+- `<ns>/object_pose`   geometry_msgs/msg/PoseStamped in the world frame;
+- `<ns>/g1/joint_states` sensor_msgs/msg/JointState: the arm carrying the hand (`--robot g1`),
+                       its joints by name, position only.
 
 The bag's `custom_data` (metadata.yaml) holds `c2dex.*` entries: stage, source artifact, hand,
 side, fps, frame names, mount.
@@ -67,6 +69,8 @@ def write_rosbag2(prep: Prepared, path: Path | str, storage: str = "sqlite3") ->
             conns["hardware"] = writer.add_connection(prep.topics["hardware"], JOINT_STATE, typestore=ts)
         if prep.obj_pos is not None:
             conns["object"] = writer.add_connection(prep.topics["object"], POSE_STAMPED, typestore=ts)
+        if prep.arm_q is not None:
+            conns["arm"] = writer.add_connection(prep.topics["arm"], JOINT_STATE, typestore=ts)
         for k in range(prep.n_frames):
             ns = int(prep.stamps_ns[k])
             msgs = {"joints": (JointState(header=header(ns, ""), name=list(prep.joint_names),
@@ -79,5 +83,9 @@ def write_rosbag2(prep: Prepared, path: Path | str, storage: str = "sqlite3") ->
                                                effort=empty), JOINT_STATE)
             if prep.obj_pos is not None:
                 msgs["object"] = (pose_msg(ns, prep.obj_pos[k], prep.obj_quat[k]), POSE_STAMPED)
+            if prep.arm_q is not None:
+                msgs["arm"] = (JointState(header=header(ns, ""), name=list(prep.arm_names),
+                                          position=prep.arm_q[k].astype(np.float64), velocity=empty,
+                                          effort=empty), JOINT_STATE)
             for role, (msg, msgtype) in msgs.items():
                 writer.write(conns[role], ns, ts.serialize_cdr(msg, msgtype))

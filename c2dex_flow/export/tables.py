@@ -2,9 +2,10 @@
 
 CSV: one row per frame — `frame`, `stamp_ns`, `t_s`, one column per joint (its name), then
 `cmd.<motor>` (hardware order, when the hardware mapping applies), `wrist.{x,y,z,qx,qy,qz,qw}`
-and `object.{…}` (world frame, ROS quaternion order). NPZ: arrays `stamp_ns`, `joint_names`,
-`q`, `cmd_names`, `cmd`, `wrist_pos`, `wrist_quat_xyzw`, `object_pos`, `object_quat_xyzw`
-(empty where absent) and `meta` (a JSON string: stage, hand, side, fps, frames, …).
+and `object.{…}` (world frame, ROS quaternion order), then `arm.<joint>` (with
+`--robot`). NPZ: arrays `stamp_ns`, `joint_names`,
+`q`, `cmd_names`, `cmd`, `wrist_pos`, `wrist_quat_xyzw`, `object_pos`, `object_quat_xyzw`,
+`arm_joint_names`, `arm_q` (empty where absent) and `meta` (a JSON string: stage, hand, side, fps, frames, …).
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ def csv_header(prep: Prepared) -> list[str]:
     head += [f"wrist.{f}" for f in POSE_FIELDS]
     if prep.obj_pos is not None:
         head += [f"object.{f}" for f in POSE_FIELDS]
+    if prep.arm_q is not None:
+        head += [f"arm.{n}" for n in prep.arm_names]
     return head
 
 
@@ -43,6 +46,8 @@ def csv_rows(prep: Prepared) -> Iterator[list]:
         row += [*prep.wrist_pos[k], *prep.wrist_quat[k]]
         if prep.obj_pos is not None:
             row += [*prep.obj_pos[k], *prep.obj_quat[k]]
+        if prep.arm_q is not None:
+            row += [*prep.arm_q[k]]
         yield row
 
 
@@ -62,6 +67,8 @@ def write_npz(prep: Prepared, path: Path | str) -> None:
               "wrist_pos": prep.wrist_pos, "wrist_quat_xyzw": prep.wrist_quat,
               "object_pos": prep.obj_pos if prep.obj_pos is not None else none3,
               "object_quat_xyzw": prep.obj_quat if prep.obj_quat is not None else none4,
+              "arm_joint_names": np.array(prep.arm_names or [], dtype=str),
+              "arm_q": prep.arm_q if prep.arm_q is not None else np.zeros((0, 0)),
               "meta": np.array(json.dumps({**prep.meta, "topics": prep.topics}, sort_keys=True))}
     with open(path, "wb") as f:
         np.savez(f, **arrays)

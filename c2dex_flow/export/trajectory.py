@@ -40,10 +40,17 @@ class ExportTrajectory:
     wrist_transl: np.ndarray        # (T, 3)
     obj_rot: np.ndarray | None = None       # (T, 3, 3) object → world
     obj_transl: np.ndarray | None = None    # (T, 3)
+    arm_robot: str = ""                     # the arm that carries the hand (`with_arm`), e.g. g1
+    arm_names: list[str] | None = None      # its joints (rad), (T, n) in `arm_q`
+    arm_q: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
         return int(len(self.q))
+
+    @property
+    def has_arm(self) -> bool:
+        return self.arm_q is not None
 
     @property
     def has_object(self) -> bool:
@@ -68,6 +75,8 @@ class ExportTrajectory:
         if self.has_object:
             shapes["obj_rot"] = (self.obj_rot.shape, (T, 3, 3))
             shapes["obj_transl"] = (np.shape(self.obj_transl), (T, 3))
+        if self.has_arm:
+            shapes[f"{self.arm_robot} arm joints"] = (np.shape(self.arm_q), (T, len(self.arm_names or [])))
         for name, (got, want) in shapes.items():
             if tuple(got) != want:
                 raise ExportError(f"{where}: {name} has shape {tuple(got)}, expected {want}")
@@ -78,6 +87,8 @@ class ExportTrajectory:
             [self.wrist_rot.reshape(T, 9), self.wrist_transl], axis=1)}
         if self.has_object:
             arrays["object pose"] = np.concatenate([self.obj_rot.reshape(T, 9), self.obj_transl], axis=1)
+        if self.has_arm:
+            arrays["arm joints"] = self.arm_q
         for name, arr in arrays.items():
             bad = ~np.isfinite(arr).reshape(T, -1).all(axis=1)
             if bad.any():
@@ -99,6 +110,30 @@ def from_retargeted(traj, obj_poses: np.ndarray | None = None, source: str = "")
                             np.asarray(traj.q_full, dtype=np.float64),
                             np.asarray(traj.wrist_rot, dtype=np.float64),
                             np.asarray(traj.wrist_transl, dtype=np.float64), rot, transl).check()
+
+
+def with_arm(traj: ExportTrajectory, arm, force: bool = False, source: str = "") -> ExportTrajectory:
+    """`traj` with the arm joint trajectory `arm` (`io.arm_traj.ArmJointTrajectory`, from the
+    `arm_ik` task) that carries its hand. Refused (ExportError, one line) when the arm cannot
+    execute it (some frame unreachable, past a limit or in collision: docs/arm.md) unless
+    `force`, or when the two disagree in frames, frame rate or side."""
+    where = source or f"<{arm.robot} arm trajectory>"
+    refuse_arm(arm, force, where)
+    if arm.n_frames != traj.n_frames or abs(float(arm.fps) - float(traj.fps)) > 1e-9 or arm.side != traj.side:
+        raise ExportError(f"{where}: the arm trajectory ({arm.n_frames} frames at {arm.fps} fps, "
+                          f"{arm.side} arm) "
+                          f"does not match the {traj.stage} one ({traj.n_frames} frames at {traj.fps} fps, "
+                          f"{traj.side} hand)")
+    traj.arm_robot, traj.arm_names = arm.robot, list(arm.joint_names)
+    traj.arm_q = np.asarray(arm.q, dtype=np.float64)
+    return traj.check()
+
+
+def refuse_arm(arm, force: bool = False, where: str = "<arm trajectory>") -> None:
+    """ExportError (one line) unless the arm trajectory is executable or `force` is given."""
+    if not arm.executable and not force:
+        raise ExportError(f"{where}: the {arm.robot} arm cannot execute this trajectory (arm_ik: not "
+                          "executable); pass --force to export it anyway")
 
 
 def refuse_failed(ex, where: str = "<executed trajectory>") -> None:
