@@ -18,6 +18,7 @@ import numpy as np
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.hand import load_track_hand
 from c2dex_flow.hand.trajectory import pose_hand
+from c2dex_flow.io.arm_traj import read_arm_ik
 from c2dex_flow.io.executed import read_executed
 from c2dex_flow.io.hoi import read_hoi
 from c2dex_flow.io.poses import pose_matrix
@@ -35,7 +36,7 @@ from c2dex_flow.report.curves import (
     robot_penetration,
 )
 from c2dex_flow.report.overlay import write_overlay
-from c2dex_flow.report.plots import contact_heatmap, error_plots, physics_timeline
+from c2dex_flow.report.plots import arm_tracking_plot, contact_heatmap, error_plots, physics_timeline
 from c2dex_flow.report.rrd import RecordingConfig, write_recording
 from c2dex_flow.report.scene import ReportScene, robot_track
 from c2dex_flow.robot import load_robot_hand
@@ -141,6 +142,7 @@ def report(ctx):
     physics = physics_of(executed, gravity, FINGERS, truth.object.poses if truth is not None else None, held)
     physics_timeline(ctx.out.path("physics.png"), physics,
                      f"{title}: in the simulator" + (f" ({missing})" if missing else ""))
+    arm = _arm_tracking(ctx, traj.fps, title)
     write_recording(ctx.out.path("scene.rrd"), scene, curves,
                     (frames_art.file(nm).read_bytes() for nm in names), RecordingConfig(images=cfg["images"]))
     summary = {"seq": ctx.seq, "variant": ctx.variant, "frames": n, "robot": robot_view.label,
@@ -152,12 +154,34 @@ def report(ctx):
                **{k: v for k, v in curves.summary().items() if k.startswith("pen_max_m")},
                **physics.summary(), **grasp,
                "executed_status": {k: e.status for k, e in executed.items()},
-               **{f"stage.{label}": state for label, state in stages.items()}}
+               **{f"stage.{label}": state for label, state in stages.items()}, **arm}
     ctx.out.write_json("summary.json", summary)
     ctx.out.info.update({"frames": n, "robot": robot_view.label, "penetration_reference": curves.reference,
                          "stages": stages})
     log.info("%s: report of %d frames (robot: %s%s)", ctx.seq, n, robot_view.label,
              f"; {missing}" if missing else "")
+
+
+def _arm_tracking(ctx, fps: float, title: str) -> dict:
+    """arm_tracking.png (issue 25): the G1 arm's hand-base tracking error, IK and simulated,
+    where `arm_ik` / `arm_replay` were computed (`if_computed:`: a report never runs them);
+    their summary numbers for summary.json."""
+    ik_art, sim_art = (ctx.input(n) if n in ctx.inputs or n in ctx.if_computed else None
+                       for n in ("arm_ik", "arm_replay"))   # (a pipeline.yaml without the arm tasks)
+    ik = read_arm_ik(ik_art) if ik_art is not None else None
+    sim = sim_art.table("arm_executed") if sim_art is not None else None
+    arm_tracking_plot(ctx.out.path("arm_tracking.png"), fps, ik, sim,
+                      f"{title}: G1 arm tracking of the hand base")
+    out = {"arm.ik": "shown" if ik is not None else "not computed",
+           "arm.replay": "shown" if sim is not None else "not computed"}
+    if ik_art is not None:
+        out.update({"arm.executable": bool(ik_art.info["executable"]),
+                    "arm.pos_err_max_mm": float(np.max(ik["pos_err_mm"]))})
+    if sim_art is not None:
+        out.update({f"arm_replay.{k}": float(sim_art.info[k])
+                    for k in ("lifted", "success_relaxed", "success_strict")
+                    if sim_art.info.get(k) is not None})
+    return out
 
 
 __all__ = ["report"]

@@ -140,3 +140,40 @@ def physics_timeline(path: Path | str, timeline: PhysicsTimeline, title: str, dp
     fig.savefig(path)
     plt.close(fig)
     return Path(path)
+
+
+def arm_tracking_plot(path: Path | str, fps: float, ik: dict | None, executed: dict | None, title: str,
+                      dpi: int = 100) -> Path:
+    """The arm's hand-base tracking error over time (issue 25): the IK's (target vs the solved
+    angles' FK; `ik`: `pos_err_mm`, `rot_err_deg`, `ok` per frame, the arm_ik table) and the
+    simulated arm's (target vs measured; `executed`: `base_pos_err_mm`, `base_rot_err_deg`),
+    the IK's tolerances dashed, frames the IK judged not ok shaded. None: said on the plot."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), dpi=dpi, sharex=True)
+    panels = (("pos_err_mm", "base_pos_err_mm", "position error (mm)", 10.0),
+              ("rot_err_deg", "base_rot_err_deg", "rotation error (deg)", 5.0))
+    for ax, (ik_key, sim_key, ylabel, tol) in zip(axes, panels, strict=True):
+        drawn = False
+        if ik is not None:
+            t = np.arange(len(ik[ik_key])) / fps
+            ax.plot(t, ik[ik_key], label="IK (solved angles)", color="tab:blue")
+            bad = ~np.asarray(ik["ok"], bool)
+            for k in np.flatnonzero(bad):
+                ax.axvspan(k / fps - 0.5 / fps, k / fps + 0.5 / fps, color="tab:red", alpha=0.15, lw=0)
+            drawn = True
+        if executed is not None:
+            t = np.arange(len(executed[sim_key])) / fps
+            ax.plot(t, executed[sim_key], label="simulated arm (measured)", color="tab:orange")
+            drawn = True
+        ax.axhline(tol, color="grey", ls="--", lw=0.8, label="IK tolerance")
+        ax.set_ylabel(ylabel)
+        if not drawn:
+            ax.text(0.5, 0.5, "arm_ik not computed (c2dex run arm-ik)", ha="center", va="center",
+                    transform=ax.transAxes)
+        ax.legend(loc="upper right", fontsize=7)
+    axes[-1].set_xlabel("time (s); shaded: frames the IK judged not ok")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
