@@ -18,7 +18,7 @@ import numpy as np
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.hand import load_track_hand
 from c2dex_flow.hand.trajectory import pose_hand
-from c2dex_flow.io.arm_traj import read_arm_ik
+from c2dex_flow.io.arm_traj import read_arm_ik, read_arm_traj
 from c2dex_flow.io.executed import read_executed
 from c2dex_flow.io.hoi import read_hoi
 from c2dex_flow.io.poses import pose_matrix
@@ -40,6 +40,7 @@ from c2dex_flow.report.plots import arm_tracking_plot, contact_heatmap, error_pl
 from c2dex_flow.report.rrd import RecordingConfig, write_recording
 from c2dex_flow.report.scene import ReportScene, robot_track
 from c2dex_flow.robot import load_robot_hand
+from c2dex_flow.robot.arm import load_g1_arm
 from c2dex_flow.sim.scene import FINGERS
 
 log = logging.getLogger("c2dex_flow.tasks.report")
@@ -143,6 +144,7 @@ def report(ctx):
     physics_timeline(ctx.out.path("physics.png"), physics,
                      f"{title}: in the simulator" + (f" ({missing})" if missing else ""))
     arm = _arm_tracking(ctx, traj.fps, title)
+    scene.arm_chain = _arm_chain(ctx)
     write_recording(ctx.out.path("scene.rrd"), scene, curves,
                     (frames_art.file(nm).read_bytes() for nm in names), RecordingConfig(images=cfg["images"]))
     summary = {"seq": ctx.seq, "variant": ctx.variant, "frames": n, "robot": robot_view.label,
@@ -160,6 +162,22 @@ def report(ctx):
                          "stages": stages})
     log.info("%s: report of %d frames (robot: %s%s)", ctx.seq, n, robot_view.label,
              f"; {missing}" if missing else "")
+
+
+def _arm_chain(ctx):
+    """(T, k, 3) the G1 arm of `arm_ik` in the world (robot base, joint axes' anchor points,
+    hand base), for the recording; None where not computed."""
+    art = ctx.input("arm_ik") if "arm_ik" in ctx.inputs or "arm_ik" in ctx.if_computed else None
+    if art is None:
+        return None
+    arm_traj = read_arm_traj(art)
+    waist = "free" if any(n.startswith("waist") for n in arm_traj.joint_names) else "locked"
+    arm = load_g1_arm(arm_traj.side, waist=waist)
+    poses = arm.poses(arm_traj.q)
+    T = arm_traj.n_frames
+    pts = np.concatenate([np.zeros((T, 1, 3)), poses.anchors, poses.tip[:, None, :3, 3]], axis=1)
+    robot_to_world = np.linalg.inv(np.asarray(art.info["world_to_robot"], np.float64))
+    return pts @ robot_to_world[:3, :3].T + robot_to_world[:3, 3]
 
 
 def _arm_tracking(ctx, fps: float, title: str) -> dict:

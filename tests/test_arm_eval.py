@@ -77,3 +77,22 @@ def test_arm_success_csv(tmp_path):
     assert [bad[k] for k in COLUMNS[5:]] == ["0", "0", "0", "", "0", "0"]      # NaN lifted: empty
     assert rows[("s00", "dexpilot")]["replay_lifted"] == "1"
     assert ctx.out.info == {"sequences": 3, "executable": 2}
+
+
+def test_arm_tracking_plot_draws_what_was_computed(tmp_path):
+    import cv2
+
+    from c2dex_flow.io.arm_traj import read_arm_ik
+    from c2dex_flow.report.plots import arm_tracking_plot
+
+    art, result = _arm_ik(tmp_path / "ik", False, "c2dex")
+    ik = read_arm_ik(art)
+    np.testing.assert_array_equal(ik["ok"], result.ok)
+    sim = {"base_pos_err_mm": np.linspace(0, 12, 12), "base_rot_err_deg": np.linspace(0, 3, 12)}
+    images = {}
+    for name, args in {"both": (ik, sim), "ik": (ik, None), "none": (None, None)}.items():
+        path = arm_tracking_plot(tmp_path / f"{name}.png", FPS, *args, name)
+        images[name] = cv2.imread(str(path))
+        assert images[name] is not None and images[name].shape[:2] == (500, 800)
+    assert not np.array_equal(images["both"], images["ik"])     # the simulated curve is drawn
+    assert not np.array_equal(images["ik"], images["none"])

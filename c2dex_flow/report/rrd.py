@@ -11,6 +11,8 @@ Entities (timeline `frame`, a sequence index; static entities have no time):
     world/robot_hand/spheres     Points3D with the collision spheres' radii per frame
     world/robot_hand/keypoints   Points3D + world/robot_hand/bones LineStrips3D
     world/contacts               Points3D of the frame's contact targets
+    world/arm                    LineStrips3D: the robot arm carrying the hand (base, joints, hand
+                                 base; where `arm_ik` was computed, the simulator's world)
     world/trajectory/truth       LineStrips3D of the true object's path (static)
     world/trajectory/<label>     LineStrips3D of each executed object path (static)
     world/executed_object        Transform3D of the executed object per frame; mesh below it
@@ -93,6 +95,8 @@ def write_recording(path: Path | str, scene: ReportScene, curves: ErrorCurves | 
                                                                   radii=0.0015))
             else:
                 rec.log("world/robot_hand", rr.Clear(recursive=True))
+            if scene.arm_chain is not None:
+                rec.log("world/arm", rr.LineStrips3D([scene.arm_chain[t]], colors=RGB["robot"], radii=0.01))
             rec.log("world/contacts", rr.Points3D(scene.contacts_at(t).reshape(-1, 3), radii=0.002,
                                                   colors=RGB["contact"]))
             if scene.executed_poses is not None:

@@ -54,6 +54,7 @@ class ReportScene:
     executed_label: str = ""                   # "rl" | "replay"
     truth_poses: np.ndarray | None = None      # (T, 4, 4) true object
     truth_mesh: trimesh.Trimesh | None = None
+    arm_chain: np.ndarray | None = None        # (T, k, 3) the robot arm, base → joints → hand base (world)
 
     @property
     def n_frames(self) -> int:
