@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 C2DEX  := $(BIN)/c2dex
 
-.PHONY: setup test test-all lint demo demo-toy hoi-metrics rl-eval table-retarget table-e2e table-hoi \
+.PHONY: setup test test-all lint demo demo-toy hoi-metrics rl-eval arm-eval table-retarget table-e2e table-hoi \
 	table-ablation tables export bench bench-engine bench-models \
 	bench-synth bench-hoi bench-rl bench-retarget bench-reuse clean
 
@@ -91,6 +91,12 @@ DATASET ?= synth
 rl-eval: setup
 	MUJOCO_GL=egl $(C2DEX) run rl-eval --dataset $(DATASET) -j 2
 	@echo "results/$(DATASET)/rl_success.csv"
+# issue 25: the G1 arm carrying the Inspire (IK, simulated) → results/$(DATASET)/arm_success.csv
+# (docs/arm.md); e.g. make arm-eval DATASET=synth3_accept5 ARM_ARGS='--seq seq_0000 seq_0001'
+arm-eval: setup
+	MUJOCO_GL=egl $(C2DEX) run arm-eval --dataset $(DATASET) -j 2 $(ARM_ARGS)
+	@echo "results/$(DATASET)/arm_success.csv"
+
 # Table III: C2Dex, DexPilot, AnyTeleop, GeoRT retargeted to the Inspire from the ground-truth HOI
 # (the target runs its own variants: full, dexpilot, anyteleop, geort; docs/retarget.md)
 table-retarget: setup
