@@ -81,7 +81,7 @@ params:
     refine: ppo            # rl_refine's refiner: ppo (residual PPO) | cem (receding-horizon CEM, sim/plan.py)
     cem: {samples: 32, horizon: 20, commit: 4, iterations: 4, elites: 6, std: 0.3, min_std: 0.05,
           knots: 3, w_pos: 100.0, w_rot: 3.0, w_action: 2.0, diverged_cost: 1000.0, threads: 2,
-          seed: 0}                                     # c2dex_flow/sim/plan.py PlannerConfig
+          feedback: true, seed: 0}                     # c2dex_flow/sim/plan.py PlannerConfig
     env: {num_envs: 16, threads: 2, pos_scale: 0.02, rot_scale: 0.2, finger_scale: 0.15,
           rsi_fraction: 0.9, term_pos: 0.06, term_rot: 1.0, min_steps: 8, max_episode_length: 400,
           seed: 0}                                     # c2dex_flow/sim/rl_env.py EnvConfig

@@ -63,7 +63,7 @@ class PlannerConfig:
                                 # where every sample costs the same)
     diverged_cost: float = 1e3  # per frame left after a copy diverged
     threads: int = 2
-    feedback: bool = False      # re-plan from the executed state (plan_with_feedback), else open loop
+    feedback: bool = True       # re-plan from the executed state (plan_with_feedback), else open loop
     seed: int = 0
 
     def __post_init__(self) -> None:
