@@ -38,7 +38,7 @@ class SolveConfig:
     damping: float = 1e-5
     damping_gain: float = 0.05
     max_step: float = 0.25
-    posture_gain: float = 0.02
+    posture_gain: float = 0.1      # 0.02 let tracked arms straighten onto the elbow limit (docs/arm.md)
     push_damping: float = 1e-3
     max_push: float = 0.05
 
