@@ -62,6 +62,14 @@ def _registered(ctx, traj, gt):
     return traj
 
 
+def _fingers(arm, traj) -> dict[str, np.ndarray]:
+    """The trajectory's finger joints by the arm model's names (its hand is the Inspire the
+    trajectory drives), for the IK's collision checks."""
+    prefix = f"{traj.side}_hand_"
+    model = {arm.model.joint(j).name for j in range(arm.model.njnt)}
+    return {prefix + n: traj.q_full[:, i] for i, n in enumerate(traj.full_joint_names) if prefix + n in model}
+
+
 def arm_ik(ctx):
     """Placement and whole-arm IK of the (registered) retargeted wrist trajectory."""
     traj = read_robot_traj(ctx.input("retarget_solve"))
@@ -82,6 +90,7 @@ def arm_ik(ctx):
         traj.fps,
         ArmIKConfig(pos_tol=ik["pos_tol"], rot_tol_deg=ik["rot_tol_deg"]),
         table=placement.table,
+        fixed=_fingers(arm, traj),
     )
     write_arm_traj(
         ctx.out,
@@ -168,6 +177,7 @@ def arm_replay(ctx):
             "q_des": rec.q_des,
             "base_pos_err_mm": 1000.0 * rec.base_pos_err,
             "base_rot_err_deg": rec.base_rot_err_deg,
+            "robot_contacts": rec.robot_contacts.astype(np.int64),
         },
         {"joints": ",".join(rec.joints)},
     )
@@ -178,6 +188,7 @@ def arm_replay(ctx):
             "arm_tracking_max_mm": round(1000 * float(err.max()), 3) if len(err) else None,
             "arm_tracking_mean_mm": round(1000 * float(err.mean()), 3) if len(err) else None,
             "table_top_m": round(scene.table_top, 5),
+            "robot_contact_frames": int((rec.robot_contacts > 0).sum()),  # arm/body on object/table
         }
     )
     _finish(ctx, ex, truth, "arm_replay", traj.method)

@@ -92,6 +92,7 @@ def test_the_arm_lifts_the_palm_cube_like_the_floating_wrist(carry, floating):
     assert abs(rise_arm[-1] - rise_float[-1]) < 0.005
     np.testing.assert_allclose(ex_arm.obj_transl, ex_float.obj_transl, atol=0.01)
     assert (ex_arm.n_contacts[10:] > 0).all()                     # held throughout
+    assert (rec.robot_contacts == 0).all()                        # by the hand alone, no arm on it
     # the hand base follows its target to a few millimetres (measured: 3.7 mm worst)
     assert np.nanmax(rec.base_pos_err) < 0.006 and np.nanmax(rec.base_rot_err_deg) < 2.0
     # the hand's joints are driven as the floating replay drives them

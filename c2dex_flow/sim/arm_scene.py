@@ -298,13 +298,16 @@ def build_arm_scene(
 class ArmExecuted:
     """The arm's side of an execution, per frame: measured and commanded joints (T, n) in
     `ArmScene.joints` order, the hand base's measured pose (world) and its distance from the
-    commanded one (m, deg)."""
+    commanded one (m, deg), and `robot_contacts`: contacts of the robot outside the carried
+    hand (arm, torso, idle arm and hand) with the object or the table (a diagnosis: the floating
+    replay has no such bodies)."""
 
     joints: list[str]
     q: np.ndarray
     q_des: np.ndarray
     base_pos_err: np.ndarray
     base_rot_err_deg: np.ndarray
+    robot_contacts: np.ndarray
 
 
 def _targets(scene: ArmScene, arm: ArmModel, q_arm: np.ndarray) -> np.ndarray:
@@ -380,8 +383,16 @@ def run_arm(
         joint_names=list(scene.ctrl_joints),
     )
     rec = ArmExecuted(
-        list(scene.joints), np.full_like(q_des, np.nan), q_des, np.full(T, np.nan), np.full(T, np.nan)
+        list(scene.joints), np.full_like(q_des, np.nan), q_des, np.full(T, np.nan), np.full(T, np.nan),
+        np.zeros(T, int),
     )
+    robot_geom = np.array([m.geom(g).name.startswith(PREFIX) for g in range(m.ngeom)])
+    robot_geom[scene.hand_geoms] = False
+    other_geom = np.zeros(m.ngeom, bool)
+    other_geom[scene.object_geoms] = True
+    table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
+    if table >= 0:
+        other_geom[table] = True
     hand_adr = np.array([scene.hand_qpos[j] for j in scene.ctrl_joints], int)
 
     qdd_des = np.gradient(velocity, 1.0 / fps, axis=0) if T > 1 else np.zeros_like(q_des)
@@ -421,6 +432,10 @@ def run_arm(
         rec.base_pos_err[k] = np.linalg.norm(d.xpos[scene.hand_base] - target_base[k, :3, 3])
         rel = target_base[k, :3, :3].T @ ex.wrist_rot[k]
         rec.base_rot_err_deg[k] = np.degrees(np.arccos(np.clip((np.trace(rel) - 1) / 2, -1.0, 1.0)))
+        if d.ncon:
+            g = d.contact.geom[: d.ncon]
+            rec.robot_contacts[k] = int(((robot_geom[g[:, 0]] & other_geom[g[:, 1]])
+                                         | (robot_geom[g[:, 1]] & other_geom[g[:, 0]])).sum())
 
     keep(0)
     tau0 = feedforward(0)

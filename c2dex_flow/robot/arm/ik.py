@@ -105,16 +105,30 @@ class ArmTrajectory:
 
 
 def solve_trajectory(arm: ArmModel, targets: np.ndarray, fps: float, config: ArmIKConfig | None = None,
-                     table: Table | None = None, q_start: np.ndarray | None = None) -> ArmTrajectory:
+                     table: Table | None = None, q_start: np.ndarray | None = None,
+                     fixed: dict[str, np.ndarray] | None = None) -> ArmTrajectory:
     """IK of `targets` (T, 4, 4) hand-base poses in the robot base frame at `fps` (Hz); `table`
-    is placed for the collision checks; `q_start` (n,) replaces the first frame's seeds."""
+    is placed for the collision checks; `q_start` (n,) replaces the first frame's seeds;
+    `fixed`: model joint name → (T,) values of joints outside the IK's variables (the hand's
+    fingers, as the trajectory moves them) for each frame's collision checks (default: held
+    at the model's posture, fingers open)."""
     cfg = ArmIKConfig() if config is None else config
     targets = check_poses("targets", targets)
     fps = check_positive("fps", fps)
     if q_start is not None:
         q_start = check_vector("q_start", q_start, arm.n)
+    saved = arm.qpos0.copy()
+    try:
+        return _solve(arm, targets, fps, cfg, table, q_start, fixed)
+    finally:
+        arm.qpos0[:] = saved          # the fixed joints' posture is this call's only
+
+
+def _solve(arm: ArmModel, targets: np.ndarray, fps: float, cfg: ArmIKConfig, table: Table | None,
+           q_start: np.ndarray | None, fixed: dict[str, np.ndarray] | None) -> ArmTrajectory:
     arm.set_table(table)
     n_frames, n = len(targets), arm.n
+    posture = _posture(arm, fixed, n_frames)
     step = arm.velocity / fps  # rad per frame
     out_q = np.empty((n_frames, n))
     speed = np.zeros(n_frames)
@@ -123,6 +137,7 @@ def solve_trajectory(arm: ArmModel, targets: np.ndarray, fps: float, config: Arm
     extra = _collision_rows(arm, cfg) if cfg.avoid_collisions else None
     for t in range(n_frames):
         target = targets[t:t + 1]
+        posture(t)
         if t == 0:
             start = _first_frame(arm, target, cfg, q_start)
             sol = solve(arm.chain, target, start.q, arm.lower, arm.upper, arm.rest, cfg.solve, extra)
@@ -141,7 +156,24 @@ def solve_trajectory(arm: ArmModel, targets: np.ndarray, fps: float, config: Arm
             sol = solve(arm.chain, target, np.clip(sol.q, lo, hi), lo, hi, arm.rest, cfg.solve, extra)
             iters[t] += sol.iters[0]
         out_q[t] = sol.q[0]
-    return _judge(arm, targets, out_q, fps, speed, limited, iters, cfg)
+    return _judge(arm, targets, out_q, fps, speed, limited, iters, cfg, posture)
+
+
+def _posture(arm: ArmModel, fixed: dict[str, np.ndarray] | None, n_frames: int):
+    """A function putting frame t's `fixed` joint values into the arm's collision model."""
+    values = {}
+    for name, v in (fixed or {}).items():
+        arr = np.asarray(v, dtype=np.float64)
+        if arr.shape != (n_frames,) or not np.isfinite(arr).all():
+            raise ArmInputError(f"fixed joint {name!r}: expected {n_frames} finite values, "
+                                f"got shape {arr.shape}")
+        values[name] = arr
+
+    def at(t: int) -> None:
+        if values:
+            arm.set_fixed({name: v[t] for name, v in values.items()})
+    at(0)  # (checks the names at once)
+    return at
 
 
 def _first_frame(arm: ArmModel, target: np.ndarray, cfg: ArmIKConfig, q_start: np.ndarray | None) -> Solution:
@@ -200,7 +232,7 @@ def _collision_rows(arm: ArmModel, cfg: ArmIKConfig):
 
 
 def _judge(arm: ArmModel, targets: np.ndarray, q: np.ndarray, fps: float, speed: np.ndarray,
-           limited: np.ndarray, iters: np.ndarray, cfg: ArmIKConfig) -> ArmTrajectory:
+           limited: np.ndarray, iters: np.ndarray, cfg: ArmIKConfig, posture=None) -> ArmTrajectory:
     """Measure the output angles: errors by FK, margins, contacts, the verdicts."""
     dp, dr = pose_error(targets, arm.chain.poses(q).tip)
     pos_err = np.linalg.norm(dp, axis=1)
@@ -212,6 +244,8 @@ def _judge(arm: ArmModel, targets: np.ndarray, q: np.ndarray, fps: float, speed:
     min_dist = np.full(len(q), arm.margin)
     collision = np.zeros(len(q), dtype=bool)
     for t in range(len(q)):
+        if posture is not None:
+            posture(t)
         dists = [c.dist for c in arm.contacts(q[t]) if arm.relevant(c)]
         if dists:
             min_dist[t] = min(min(dists), arm.margin)

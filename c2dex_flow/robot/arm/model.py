@@ -66,6 +66,7 @@ class ArmModel:
         self.joint_names = list(joint_names)
         self.n = len(joint_names)
         jids = [self.model.joint(n).id for n in joint_names]
+        self._arm_jids = set(jids)
         self.qpos_index = np.array([self.model.jnt_qposadr[j] for j in jids])
         self.lower = self.model.jnt_range[jids, 0].copy()
         self.upper = self.model.jnt_range[jids, 1].copy()
@@ -101,6 +102,16 @@ class ArmModel:
         full = self.qpos0.copy()
         full[self.qpos_index] = q
         return full
+
+    def set_fixed(self, values: dict[str, float]) -> None:
+        """Set joints outside the arm's variables (by model joint name, e.g. the hand's fingers
+        `right_hand_index_proximal_joint`) for the collision checks that follow; the chain's FK
+        (hand base) does not depend on them. Unknown names are an error."""
+        for name, value in values.items():
+            jid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if jid < 0 or jid in self._arm_jids:
+                raise ArmInputError(f"fixed joint {name!r}: not a non-arm joint of the model")
+            self.qpos0[self.model.jnt_qposadr[jid]] = float(value)
 
     def check_q(self, q: object) -> np.ndarray:
         arr = np.asarray(q, dtype=np.float64)
