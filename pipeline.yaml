@@ -127,6 +127,18 @@ params:
     dex: {scaling: null, low_pass_alpha: null}     # dex-retargeting (vector = AnyTeleop, DexPilot)
     geort: {fk_steps: 2000, ik_steps: 1500, human_samples: 20000, sides: [right, left]}   # GeoRT-style, once per hand (geort_model)
 
+  # --- the robot as deployed (issue 25; tasks/arm.py, docs/arm.md) -----------------------------
+  arm:
+    robot: g1              # the Unitree G1 (29 DoF) with the Inspire on the trajectory's side
+    waist: locked          # locked | free (waist yaw/roll/pitch join the IK)
+    velocity_scale: 1.0    # fraction of the URDF's rated joint velocities the IK allows
+    ik: {pos_tol: 0.01, rot_tol_deg: 5.0}   # a frame is reached within these (robot/arm/ik.py)
+    # joint position control in arm_replay (sim/arm_scene.py): unitreerobotics/xr_teleoperate
+    # robot_arm.py G1_29_ArmController gains (sourced); feed-forward: gravity (as xr_teleoperate),
+    # velocity and inertia (ours: docs/arm.md "Simulation")
+    sim: {kp_arm: 80.0, kd_arm: 3.0, kp_wrist: 40.0, kd_wrist: 1.5, kp_waist: 300.0, kd_waist: 3.0,
+          velocity_feedforward: true, gravity_feedforward: true, inertia_feedforward: true}
+
   # --- sequence reports (issue 11; tasks/report.py, docs/report.md) ---------------------------
   report:
     contact_radius: 0.01   # m: an object vertex this close to a frame's contact target is in contact (heat map)
@@ -316,6 +328,21 @@ tasks:
     inputs: [replay, rl_refine, calibration]
     export: {rl_success.csv: "results/{dataset}/rl_success.csv"}
 
+  # --- the robot as deployed (issue 25; tasks/arm.py, docs/arm.md) ---
+  arm_ik:
+    fn: tasks/arm.py:arm_ik
+    inputs: [retarget_solve, hoi_solve, ground_truth]
+    params: [sim.register, arm.robot, arm.waist, arm.velocity_scale, arm.ik]
+  arm_replay:
+    fn: tasks/arm.py:arm_replay
+    inputs: [source, retarget_solve, hoi_solve, ground_truth, gt_convex, arm_ik]
+    params: [sim.scene, sim.register, sim.grip, arm.robot, arm.waist, arm.velocity_scale, arm.sim]
+  arm_eval:
+    fn: tasks/arm.py:arm_eval
+    scope: report
+    inputs: [arm_ik, arm_replay, replay]
+    export: {arm_success.csv: "results/{dataset}/arm_success.csv"}
+
   # --- the paper's Tables I, II, IV (issue 11; tasks/tables.py); each spans its own variants ---
   table_e2e:
     fn: tasks/tables.py:table_e2e
@@ -345,15 +372,17 @@ tasks:
   # --- sequence reports (issue 11): `c2dex report --seq S`, `make report` (docs/report.md) ---
   report:
     fn: tasks/report.py:report
-    inputs: [frames, hoi_solve, stable_contacts, retarget_solve, ground_truth, truth, replay, rl_refine]
+    inputs: [frames, hoi_solve, stable_contacts, retarget_solve, ground_truth, truth, replay, rl_refine,
+             arm_ik, arm_replay]
     optional: [ground_truth, truth, replay]  # own videos: no truth, so no simulation
-    if_computed: [rl_refine]          # shown where trained (c2dex run rl), never trained for a report
+    if_computed: [rl_refine, arm_ik, arm_replay]   # shown where computed (c2dex run rl / arm-eval), never run for a report
     params: [hand.mano_dir, report]
     export: {overlay.mp4: "results/{dataset}/report/{seq}_{variant}/overlay.mp4",
              overlay.webm: "results/{dataset}/report/{seq}_{variant}/overlay.webm",
              contacts.png: "results/{dataset}/report/{seq}_{variant}/contacts.png",
              errors.png: "results/{dataset}/report/{seq}_{variant}/errors.png",
              physics.png: "results/{dataset}/report/{seq}_{variant}/physics.png",
+             arm_tracking.png: "results/{dataset}/report/{seq}_{variant}/arm_tracking.png",
              scene.rrd: "results/{dataset}/report/{seq}_{variant}/scene.rrd",
              summary.json: "results/{dataset}/report/{seq}_{variant}/summary.json"}
 
@@ -369,6 +398,8 @@ targets:
   sim-replay: [replay]
   rl: [rl_refine]
   rl-eval: [rl_eval]
+  arm-ik: [arm_ik]
+  arm-eval: [arm_eval]                # issue 25: results/<dataset>/arm_success.csv
   table-e2e: [table_e2e]              # Table I
   table-hoi: [table_hoi]              # Table II
   table-ablation: [table_ablation]    # Table IV
@@ -395,5 +426,9 @@ checks:
     refine: {choices: [ppo, cem]}
     cem: {samples: {min: 1}, horizon: {min: 1}, commit: {min: 1}, iterations: {min: 1}, elites: {min: 1},
           knots: {min: 1}, threads: {min: 1}, std: {above: 0}, min_std: {above: 0}}
+  arm: {robot: {choices: [g1]}, waist: {choices: [locked, free]}, velocity_scale: {above: 0, max: 1},
+        ik: {pos_tol: {above: 0}, rot_tol_deg: {above: 0}},
+        sim: {kp_arm: {above: 0}, kd_arm: {above: 0}, kp_wrist: {above: 0}, kd_wrist: {above: 0},
+              kp_waist: {above: 0}, kd_waist: {above: 0}}}
   report: {contact_radius: {above: 0}}
   retarget: {method: {choices: [c2dex, anyteleop, dexpilot, geort]}}
