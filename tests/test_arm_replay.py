@@ -74,6 +74,9 @@ def test_the_scene_puts_robot_object_and_table_where_the_placement_says(carry, f
     near = d.geom_xpos[g] - d.geom_xmat[g].reshape(3, 3) @ [m.geom_size[g, 0], 0, 0]
     edge = carry.world_to_robot @ np.append(near, 1.0)
     assert edge[0] == pytest.approx(carry.placement.table.front_x, abs=1e-9)
+    # the floor at the robot's feet
+    floor = carry.world_to_robot @ np.append(d.geom_xpos[m.geom("floor").id], 1.0)
+    assert floor[2] == pytest.approx(-carry.arm.base_height, abs=1e-9)
     # the hand on the wrist is the replay's hand: its servos in the replay's order, its gains
     names = [m.actuator(a).name for a in scene.hand_act]
     assert names == [f"g1/right_hand_act_{j}" for j in index.ctrl_joints]

@@ -9,7 +9,9 @@ mount (`robot/arm/g1.py`) instead of welded to a mocap body. The robot's base (t
 fixed: the legs stand) sits where the placement puts it: `world_to_robot` maps the world to
 the robot base frame (gravity-aligned, then the placement's yaw and shift). The table is the
 placement's box, its top at the object's lowest point at frame 0 (where `scene.table_plane`
-puts replay's plane), so the object rests on it.
+puts replay's plane), so the object rests on it; a floor plane at the robot's feet
+(`base_height` below the pelvis) catches what leaves the table (replay's table is an
+unbounded plane).
 
 Joints: every robot joint outside the hand is position-controlled by Unitree's motor law,
 τ = kp (q_des − q) + kd (q̇_des − q̇) + τ_ff, clamped to the joint's `actuatorfrcrange` (the
@@ -208,6 +210,12 @@ def build_arm_scene(
             priority=1,
             rgba=[0.5, 0.5, 0.5, 1.0],
         )
+    # the floor the robot stands on (an object carried off the table's edge lands there)
+    floor = robot_to_world @ np.array([0.0, 0.0, -arm.base_height, 1.0])
+    spec.worldbody.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[0.0, 0.0, 0.01],
+                            pos=floor[:3], quat=matrix_quat_wxyz(robot_to_world[:3, :3]),
+                            friction=[cfg.table_friction, 0.005, 0.0001], condim=3, priority=1,
+                            rgba=[0.3, 0.3, 0.3, 1.0])
     hand_prefix = f"{PREFIX}{side}_hand_"
     model0 = spec.compile()
     joints = [
