@@ -29,10 +29,11 @@ lint: setup
 	$(BIN)/ruff check c2dex_flow tasks datasets tests benchmarks examples
 
 # the whole method on a small SynthHOI set: all four tables and every sequence's report, in the
-# quick profile (fewer iterations, a smaller RL budget; the table captions state the budget)
+# quick profile (fewer iterations, a smaller PPO / CEM budget; the table captions state the budget)
 QUICK := --set hoi.iterations=300 --set retarget.solve.iterations=600 \
 	--set sim.ppo.iterations=8 --set sim.env.num_envs=8 --set retarget.geort.fk_steps=400 \
-	--set retarget.geort.ik_steps=300 --set retarget.geort.human_samples=5000 --set 'retarget.geort.sides=[right]'
+	--set retarget.geort.ik_steps=300 --set retarget.geort.human_samples=5000 --set 'retarget.geort.sides=[right]' \
+	--set sim.cem.samples=16 --set sim.cem.elites=4 --set sim.cem.iterations=2 --set sim.cem.horizon=12
 # PROFILE=quick: the demo's budgets for `make tables|report|export` on what `make demo` computed
 PROFILE ?= full
 PROFILE_SETS = $(if $(filter quick,$(PROFILE)),$(QUICK),)

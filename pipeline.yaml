@@ -78,7 +78,7 @@ params:
            approach_frames: 0, clearance: 0.01}   # servo targets that grip (sim/grip.py; margin,
                                                     # ramp, approach: v3 dev, docs/tuning.md)
     select: true           # rl_refine keeps the open-loop run where it follows the reconstruction better
-    refine: ppo            # rl_refine's refiner: ppo (residual PPO) | cem (receding-horizon CEM, sim/plan.py)
+    refine: cem            # rl_refine's refiner: cem (receding-horizon CEM, sim/plan.py; dev: docs/tuning.md) | ppo
     cem: {samples: 32, horizon: 20, commit: 4, iterations: 4, elites: 6, std: 0.3, min_std: 0.05,
           knots: 3, w_pos: 100.0, w_rot: 3.0, w_action: 2.0, diverged_cost: 1000.0, threads: 2,
           feedback: true, seed: 0}                     # c2dex_flow/sim/plan.py PlannerConfig
@@ -349,7 +349,7 @@ tasks:
     scope: report
     variants: [full, kp_vector, kp_dexpilot]
     inputs: [rl_refine, calibration]
-    params: [hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
+    params: [hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs, sim.refine, sim.cem]
     export: {table_e2e.csv: "results/{dataset}/table_e2e.csv", table_e2e.md: "results/{dataset}/table_e2e.md",
              table_e2e.tex: "results/{dataset}/table_e2e.tex"}
   table_hoi:
@@ -357,7 +357,7 @@ tasks:
     scope: report
     variants: [full, wo_cc]
     inputs: [init_eval, hoi_eval]
-    params: [hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
+    params: [hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs, sim.refine, sim.cem]
     export: {table_hoi.csv: "results/{dataset}/table_hoi.csv", table_hoi.md: "results/{dataset}/table_hoi.md",
              table_hoi.tex: "results/{dataset}/table_hoi.tex"}
   table_ablation:
@@ -365,7 +365,7 @@ tasks:
     scope: report
     variants: [wo_cc, wo_lap, wo_cpl, full]
     inputs: [rl_refine, calibration]
-    params: [hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs]
+    params: [hoi.iterations, retarget.solve.iterations, sim.ppo.iterations, sim.env.num_envs, sim.refine, sim.cem]
     export: {table_ablation.csv: "results/{dataset}/table_ablation.csv",
              table_ablation.md: "results/{dataset}/table_ablation.md",
              table_ablation.tex: "results/{dataset}/table_ablation.tex"}

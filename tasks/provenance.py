@@ -22,9 +22,14 @@ def budget(params) -> str:
     """The compute budget the numbers were made with, from the parameters themselves (no profile
     label: a label could disagree with the numbers, e.g. one `--set` away from either profile)."""
     p = params
+    if p["sim.refine"] == "cem":
+        c = p["sim.cem"]
+        refiner = (f"CEM {c['samples']} samples × {c['iterations']} iterations over {c['horizon']} frames"
+                   + (f", re-planned every {c['commit']} frames" if c["feedback"] else ", open loop"))
+    else:
+        refiner = f"PPO {p['sim.ppo.iterations']} iterations × {p['sim.env.num_envs']} envs"
     return (f"budget: HOI {p['hoi.iterations']} iterations, retargeting "
-            f"{p['retarget.solve.iterations']} iterations, PPO {p['sim.ppo.iterations']} iterations × "
-            f"{p['sim.env.num_envs']} envs")
+            f"{p['retarget.solve.iterations']} iterations, {refiner}")
 
 
 def collect(artifacts: dict, name_of: Callable[[str, dict], str | None], columns, table: str | None = None

@@ -16,7 +16,7 @@ from c2dex_flow.synth.generate import generate_sequence
 SHORT = ["--set", "hoi.iterations=20", "--set", "retarget.solve.iterations=30",
          "--set", "retarget.init.iterations=20", "--set", "retarget.init.coarse_iterations=20",
          "--set", "sim.ppo.iterations=2", "--set", "sim.ppo.steps_per_env=8",
-         "--set", "sim.env.num_envs=4", "--set", "sim.ppo.mini_batches=2"]
+         "--set", "sim.env.num_envs=4", "--set", "sim.ppo.mini_batches=2", "--set", "sim.refine=ppo"]
 COLUMNS = ["seq", "method", "stage", "ate_pos_m", "ate_rot_rad", "success_relaxed", "success_strict",
            "lifted", "carried_pct", "contact_frames", "peak_force_n", "pre_grasp_shift_cm"]
 

@@ -250,7 +250,7 @@ def test_a_report_never_trains_the_rl_and_shows_it_where_trained(tmp_path):
 SHORT = ["--set", "hoi.iterations=20", "--set", "retarget.solve.iterations=30",
          "--set", "retarget.init.iterations=20", "--set", "retarget.init.coarse_iterations=20",
          "--set", "sim.ppo.iterations=2", "--set", "sim.ppo.steps_per_env=8",
-         "--set", "sim.env.num_envs=4", "--set", "sim.ppo.mini_batches=2"]
+         "--set", "sim.env.num_envs=4", "--set", "sim.ppo.mini_batches=2", "--set", "sim.refine=ppo"]
 FILES = ("overlay.mp4", "overlay.webm", "contacts.png", "errors.png", "physics.png", "scene.rrd",
          "summary.json")
 

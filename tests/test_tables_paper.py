@@ -79,7 +79,10 @@ def known_hoi_eval(ctx):
 '''
 
 BUDGET = ["hoi.iterations", "retarget.solve.iterations", "sim.ppo.iterations",
-          "sim.env.num_envs"]
+          "sim.env.num_envs", "sim.refine", "sim.cem"]
+
+
+CEM = {"samples": 5, "iterations": 2, "horizon": 6, "commit": 3, "feedback": True}
 
 
 def _export(stem: str) -> dict:
@@ -93,7 +96,8 @@ def _pipeline() -> dict:
         "datasets": {"fixture": {"adapter": "toy", "root": "data"}},
         "params": {"tag": "full", "hoi": {"iterations": 7},
                    "retarget": {"solve": {"iterations": 9}}, "sim": {"ppo": {"iterations": 3},
-                                                                     "env": {"num_envs": 2}}},
+                                                                     "env": {"num_envs": 2},
+                                                                     "refine": "ppo", "cem": CEM}},
         "variants": {n: {"tag": n} for n in names},
         "tasks": {
             "rl_refine": {"fn": "tasks/known.py:known_rl", "inputs": ["source"], "params": ["tag"]},
