@@ -1,6 +1,7 @@
 """The G1 arm carrying the Inspire in MuJoCo (issue 25, sim/arm_scene.py): the scene puts the
-robot, object and table where the placement says; a palm carry executed by the arm's joints
-lifts the cube as the floating-wrist replay does; the published gains without the
+robot, object, table and floor where the placement says; a palm carry executed by the arm's
+joints lifts the cube as the floating-wrist replay does (by the object's path and by
+tasks/sim.py's `judge`: lifted, relaxed success, carried); the published gains without the
 feed-forward terms track worse (so the tracking numbers can fail)."""
 
 from __future__ import annotations
@@ -100,6 +101,37 @@ def test_the_arm_lifts_the_palm_cube_like_the_floating_wrist(carry, floating):
     assert np.nanmax(rec.base_pos_err) < 0.006 and np.nanmax(rec.base_rot_err_deg) < 2.0
     # the hand's joints are driven as the floating replay drives them
     np.testing.assert_allclose(ex_arm.q, ex_float.q, atol=0.02)
+
+
+def _truth(carry):
+    """The carried cube as the truth tasks/sim.py's `judge` scores against (held from frame 10)."""
+    from c2dex_flow.io.hoi import CameraTrack, HandTrajectory, HOITrack, ObjectTrajectory
+
+    T = carry.traj.n_frames
+    hand = HandTrajectory("right", np.zeros((T, 15, 3)), np.tile(np.eye(3), (T, 1, 1)), np.zeros((T, 3)),
+                          np.zeros(10), np.ones(T, bool))
+    obj = ObjectTrajectory("cube", cube()[0], carry.obj, np.ones(T, bool))
+    camera = CameraTrack(np.eye(3), np.tile(np.eye(4), (T, 1, 1)), 64, 48)
+    track = HOITrack(FPS, carry.gravity, hand, obj, camera)
+    return track, np.arange(T) >= 10
+
+
+def test_judged_like_replay_both_lift(carry, floating):
+    """tasks/sim.py's `judge` (what `replay` and `arm_replay` write as `metrics`): the same
+    verdicts for the arm and the floating wrist."""
+    from conftest import ROOT
+
+    from c2dex_flow.flow import plugins
+
+    judge = plugins.load_function("c2dex_tasks", ROOT / "tasks", ROOT / "tasks" / "sim.py", "judge")
+    ex_float, index, ref = floating
+    _, ex_arm, _ = _arm_run(carry, index, ref)
+    truth = _truth(carry)
+    verdicts = [judge(ex.obj_rot, ex.obj_transl, truth, ex.valid, ex.force, ex.n_contacts)
+                for ex in (ex_float, ex_arm)]
+    for v in verdicts:
+        assert v["lifted"] == 1.0 and v["success_relaxed"] == 1.0 and v["carried_pct"] > 90.0
+    assert abs(verdicts[0]["ate_pos_m"] - verdicts[1]["ate_pos_m"]) < 0.005
 
 
 def test_without_feed_forward_the_published_gains_lag(carry, floating):
