@@ -96,3 +96,25 @@ def test_arm_tracking_plot_draws_what_was_computed(tmp_path):
         assert images[name] is not None and images[name].shape[:2] == (500, 800)
     assert not np.array_equal(images["both"], images["ik"])     # the simulated curve is drawn
     assert not np.array_equal(images["ik"], images["none"])
+
+
+def test_a_malformed_arm_trajectory_is_a_one_line_error_naming_the_file(tmp_path):
+    import pytest
+
+    from c2dex_flow.io.arm_traj import read_arm_traj
+    from c2dex_flow.io.errors import FormatError
+
+    good, _ = _arm_ik(tmp_path / "good", True, "c2dex")
+    assert read_arm_traj(good).joint_names[0] == "right_shoulder_pitch_joint"
+    cases = {"schema": ({"frame": np.arange(3), "right_elbow_joint": np.zeros(3)}, {"schema": "other/1"}),
+             "columns": ({"frame": np.arange(3)}, {"schema": "arm_q/1", "joints": '["right_elbow_joint"]',
+                                                   "fps": "30.0"}),
+             "NaN": ({"frame": np.arange(3), "right_elbow_joint": np.array([0.0, np.nan, 0.0])},
+                     {"schema": "arm_q/1", "joints": '["right_elbow_joint"]', "fps": "30.0"})}
+    for problem, (columns, meta) in cases.items():
+        folder = tmp_path / problem
+        out = ArtifactWriter(folder, {})
+        out.write_table("arm_q", columns, meta)
+        with pytest.raises(FormatError, match=problem) as err:
+            read_arm_traj(_published(folder, out))
+        assert str(folder / "arm_q.parquet") in str(err.value) and "\n" not in str(err.value)
