@@ -51,6 +51,33 @@ def test_rl_eval_writes_the_success_table(tmp_path):
 
 
 @pytest.mark.slow
+def test_rl_refine_plans_with_cem_in_the_perceived_object_scene(tmp_path):
+    """`sim.refine: cem` through the real pipeline: the method plans in a scene of the perceived
+    object (`object_convex` is computed for it), executes in the true one, and records its
+    planner's curve and budget; the oracle plans in the true scene."""
+    import json
+
+    generate_sequence(tmp_path / "synth", 0, SynthConfig(n=1, seed=5, min_frames=30, max_frames=32,
+                                                         objects=("005_tomato_soup_can",)))
+    project = c2dex_project(tmp_path, tmp_path / "synth")
+    tiny = ["--set", "sim.refine=cem", "--set", "sim.cem.samples=4", "--set", "sim.cem.elites=2",
+            "--set", "sim.cem.iterations=1", "--set", "sim.cem.horizon=4", "--set", "sim.cem.commit=2"]
+    run = project.c2dex("run", "rl_refine", "oracle_rl_refine", "-j", "2", *SHORT[:8], *tiny, timeout=900)
+    assert " 0 failed, 0 skipped" in run.stdout
+    found = {}
+    for manifest in (tmp_path / "cache" / "objects").glob("*/*/*/manifest.json"):
+        m = json.loads(manifest.read_text())
+        found[m.get("task")] = (manifest.parent, m.get("info", {}))
+    assert "object_convex" in found
+    for task in ("rl_refine", "oracle_rl_refine"):
+        folder, info = found[task]
+        assert info["refiner"] == "cem" and info["stage"] == "rl"
+        assert len(info["curve"]) == 15 and info["env_steps"] > 15 * 4 * 4   # 29 frames, 2 per plan
+        assert (folder / "residual.npy").is_file() and (folder / "curve.png").is_file()
+        assert info["selected"] == "refined" and info["model_tracking_error_m"]["refined"] >= 0
+
+
+@pytest.mark.slow
 def test_the_oracle_lifts_and_carries_a_generated_pick_and_carry(tmp_path):
     """The true HOI of a synthhoi-v3 pick-and-carry (a tennis ball lifted 15 cm, carried, placed:
     the v3 dev set's seq_0008, generated again from its seed and index) through the C2Dex
