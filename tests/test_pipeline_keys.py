@@ -57,4 +57,5 @@ def test_the_report_plans_no_rl_and_reads_it_if_computed(tmp_path):
     tasks = {n.task for n in nodes}
     assert "replay" in tasks and "report" in tasks and "rl_refine" not in tasks
     report = next(n for n in nodes if n.task == "report")
-    assert session.weak_upstream(report) == {"rl_refine": Node("rl_refine", "synth", "seq_0000", "full")}
+    assert session.weak_upstream(report) == {t: Node(t, "synth", "seq_0000", "full")
+                                             for t in ("rl_refine", "arm_ik", "arm_replay")}

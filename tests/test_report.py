@@ -238,7 +238,8 @@ def test_a_report_never_trains_the_rl_and_shows_it_where_trained(tmp_path):
     assert "report reads rl_refine if computed (never computes it): 0 of 3 computed" in status
 
     project.c2dex("run", "rl", "--seq", "s01")
-    assert project.computed() == {"rl_refine": 1}
+    # the refinement and its planning scene's object (the perceived mesh's convex parts)
+    assert project.computed() == {"object_convex": 1, "rl_refine": 1}
     assert "1 of 3 computed" in project.c2dex("status", "reports").stdout
     project.c2dex("report")                       # only the report that can show it now changes
     assert project.computed() == {"report": 1}
