@@ -6,16 +6,14 @@ one line unless --force."""
 from __future__ import annotations
 
 import csv
-import shutil
-import textwrap
 from pathlib import Path
 
 import export_data as data
 import numpy as np
 import yaml
 from arm_scenes import arm_result
-from conftest import ROOT, ToyProject
-from test_export import expected_stamps, read_bag
+from conftest import ToyProject
+from test_export import expected_stamps, read_bag, stub_project
 
 STUBS = """
 import sys
@@ -43,22 +41,9 @@ def arm_ik(ctx):
 
 def arm_project(root: Path) -> ToyProject:
     """A cache of stub artifacts: s00's arm executable, s01's not (tests/arm_scenes.py)."""
-    (root / "tasks").mkdir(parents=True)
-    (root / "tasks" / "stub.py").write_text(textwrap.dedent(STUBS.format(tests=str(ROOT / "tests"))))
-    (root / "datasets").mkdir()
-    shutil.copy(ROOT / "examples/toy/datasets/toy.py", root / "datasets" / "toy.py")
-    (root / "data").mkdir()
-    for i in range(2):
-        (root / "data" / f"s{i:02d}.txt").write_text(f"{i}\n")
     tasks = (("hoi_solve", []), ("retarget_solve", ["hoi_solve"]), ("replay", ["retarget_solve"]),
              ("arm_ik", ["retarget_solve"]))
-    pipeline = {"paths": {"tasks": "tasks", "datasets": "datasets", "cache": "cache", "results": "results"},
-                "datasets": {"toy": {"adapter": "toy", "root": "data"}}, "params": {"x": 1},
-                "tasks": {name: {"fn": f"tasks/stub.py:{name}", "inputs": ["source", *up]}
-                          for name, up in tasks},
-                "defaults": {"targets": ["all"]}, "targets": {"all": ["replay", "arm_ik"]}}
-    (root / "pipeline.yaml").write_text(yaml.safe_dump(pipeline, sort_keys=False))
-    project = ToyProject(root)
+    project = stub_project(root, STUBS, tasks, ("replay", "arm_ik"))
     project.c2dex("run", "--executor", "inline")
     return project
 

@@ -348,9 +348,16 @@ def replay(ctx):
 """
 
 
-def stub_project(root: Path) -> ToyProject:
+SIM_TASKS = (("hoi_solve", []), ("retarget_solve", ["hoi_solve"]), ("replay", ["retarget_solve"]),
+             ("rl_refine", ["retarget_solve"]))
+
+
+def stub_project(root: Path, stubs: str = STUB_TASKS, tasks=SIM_TASKS,
+                 targets: tuple[str, ...] = ("rl_refine", "replay")) -> ToyProject:
+    """A toy project of two sequences whose `tasks` ((name, upstream), …) are the functions of
+    the `stubs` source (tasks/stub.py); `targets` make its default target `all`."""
     (root / "tasks").mkdir(parents=True)
-    (root / "tasks" / "stub.py").write_text(textwrap.dedent(STUB_TASKS.format(tests=str(ROOT / "tests"))))
+    (root / "tasks" / "stub.py").write_text(textwrap.dedent(stubs.format(tests=str(ROOT / "tests"))))
     (root / "datasets").mkdir()
     shutil.copy(ROOT / "examples/toy/datasets/toy.py", root / "datasets" / "toy.py")
     (root / "data").mkdir()
@@ -360,10 +367,8 @@ def stub_project(root: Path) -> ToyProject:
                 "datasets": {"toy": {"adapter": "toy", "root": "data"}},
                 "params": {"x": 1},
                 "tasks": {name: {"fn": f"tasks/stub.py:{name}", "inputs": ["source", *up]}
-                          for name, up in (("hoi_solve", []), ("retarget_solve", ["hoi_solve"]),
-                                           ("replay", ["retarget_solve"]),
-                                           ("rl_refine", ["retarget_solve"]))},
-                "defaults": {"targets": ["all"]}, "targets": {"all": ["rl_refine", "replay"]}}
+                          for name, up in tasks},
+                "defaults": {"targets": ["all"]}, "targets": {"all": list(targets)}}
     (root / "pipeline.yaml").write_text(yaml.safe_dump(pipeline, sort_keys=False))
     return ToyProject(root)
 
