@@ -10,12 +10,11 @@ import json
 
 import pytest
 from conftest import c2dex_project
+from test_pipeline_sim import UPSTREAM
 
 from c2dex_flow.synth.config import SynthConfig
 from c2dex_flow.synth.generate import generate_sequence
 
-SHORT = ["--set", "hoi.iterations=20", "--set", "retarget.solve.iterations=30",
-         "--set", "retarget.init.iterations=20", "--set", "retarget.init.coarse_iterations=20"]
 COLUMNS = ["seq", "method", "executable", "pos_err_max_mm", "rot_err_max_deg", "lifted", "success_relaxed",
            "success_strict", "replay_lifted", "replay_success_relaxed", "replay_success_strict"]
 
@@ -25,7 +24,7 @@ def test_arm_eval_writes_the_arm_success_table(tmp_path):
     generate_sequence(tmp_path / "synth", 0, SynthConfig(n=1, seed=5, min_frames=30, max_frames=32,
                                                          objects=("005_tomato_soup_can",)))
     project = c2dex_project(tmp_path, tmp_path / "synth")
-    run = project.c2dex("run", "arm-eval", "-j", "2", *SHORT, timeout=900)
+    run = project.c2dex("run", "arm-eval", "-j", "2", *UPSTREAM, timeout=900)
     assert " 0 failed, 0 skipped" in run.stdout
     with (tmp_path / "results/synth/arm_success.csv").open() as f:
         reader = csv.DictReader(f)
@@ -43,7 +42,7 @@ def test_arm_eval_writes_the_arm_success_table(tmp_path):
     assert sim["status"] == "complete" and sim["stage"] == "arm_replay"
     assert len(ik["world_to_robot"]) == 4 and ik["joint_names"][0] == "right_shoulder_pitch_joint"
 
-    report = project.c2dex("report", "--seq", "seq_0000", "-j", "2", *SHORT, timeout=900)
+    report = project.c2dex("report", "--seq", "seq_0000", "-j", "2", *UPSTREAM, timeout=900)
     assert " 0 failed, 0 skipped" in report.stdout
     folder = tmp_path / "results/synth/report/seq_0000_full"
     assert (folder / "arm_tracking.png").stat().st_size > 0

@@ -13,9 +13,10 @@ from conftest import c2dex_project
 from c2dex_flow.synth.config import SynthConfig
 from c2dex_flow.synth.generate import generate_sequence
 
-SHORT = ["--set", "hoi.iterations=20", "--set", "retarget.solve.iterations=30",
-         "--set", "retarget.init.iterations=20", "--set", "retarget.init.coarse_iterations=20",
-         "--set", "sim.ppo.iterations=2", "--set", "sim.ppo.steps_per_env=8",
+# short HOI and retargeting solves (every pipeline test on a generated sequence), then PPO's
+UPSTREAM = ["--set", "hoi.iterations=20", "--set", "retarget.solve.iterations=30",
+            "--set", "retarget.init.iterations=20", "--set", "retarget.init.coarse_iterations=20"]
+SHORT = [*UPSTREAM, "--set", "sim.ppo.iterations=2", "--set", "sim.ppo.steps_per_env=8",
          "--set", "sim.env.num_envs=4", "--set", "sim.ppo.mini_batches=2", "--set", "sim.refine=ppo"]
 COLUMNS = ["seq", "method", "stage", "ate_pos_m", "ate_rot_rad", "success_relaxed", "success_strict",
            "lifted", "carried_pct", "contact_frames", "peak_force_n", "pre_grasp_shift_cm"]
@@ -62,7 +63,7 @@ def test_rl_refine_plans_with_cem_in_the_perceived_object_scene(tmp_path):
     project = c2dex_project(tmp_path, tmp_path / "synth")
     tiny = ["--set", "sim.refine=cem", "--set", "sim.cem.samples=4", "--set", "sim.cem.elites=2",
             "--set", "sim.cem.iterations=1", "--set", "sim.cem.horizon=4", "--set", "sim.cem.commit=2"]
-    run = project.c2dex("run", "rl_refine", "oracle_rl_refine", "-j", "2", *SHORT[:8], *tiny, timeout=900)
+    run = project.c2dex("run", "rl_refine", "oracle_rl_refine", "-j", "2", *UPSTREAM, *tiny, timeout=900)
     assert " 0 failed, 0 skipped" in run.stdout
     found = {}
     for manifest in (tmp_path / "cache" / "objects").glob("*/*/*/manifest.json"):
