@@ -13,7 +13,7 @@ setup: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[ray,rl,dev]'
+	$(BIN)/pip install --quiet -e '.[ray,rl,dev,warp]'
 	$(BIN)/python -c "from c2dex_flow.hand import load_human_hand; load_human_hand('anny')"
 	touch $@
 
@@ -66,7 +66,7 @@ bench-hoi: setup
 	$(BIN)/python benchmarks/bench_hoi.py
 
 bench-rl: setup
-	$(BIN)/python benchmarks/bench_rl.py
+	$(BIN)/python benchmarks/bench_rl.py $(BENCH_RL_ARGS)   # on a GPU machine: BENCH_RL_ARGS="--warp 4096"
 # artifact reuse of the tables (issue 11): on the demo set, computed first if it is not
 bench-reuse: setup
 	test -d data/synth || $(C2DEX) synth --out data/synth --n 4 --seed 0 --difficulty medium

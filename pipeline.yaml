@@ -78,6 +78,8 @@ params:
            approach_frames: 0, clearance: 0.01}   # servo targets that grip (sim/grip.py; margin,
                                                     # ramp, approach: v3 dev, docs/tuning.md)
     select: true           # rl_refine keeps the open-loop run where it follows the reconstruction better
+    backend: mujoco        # the refiner's batched copies (PPO's envs, CEM's samples): mujoco (CPU, mujoco.rollout)
+                           # | warp (MuJoCo Warp, CUDA where present; pip install '.[warp]'; sim/warp_stepper.py)
     refine: cem            # rl_refine's refiner: cem (receding-horizon CEM, sim/plan.py; dev: docs/tuning.md) | ppo
     cem: {samples: 32, horizon: 20, commit: 4, iterations: 4, elites: 6, std: 0.3, min_std: 0.05,
           knots: 3, w_pos: 100.0, w_rot: 3.0, w_action: 2.0, diverged_cost: 1000.0, threads: 2,
@@ -302,7 +304,7 @@ tasks:
   rl_refine:
     fn: tasks/sim.py:rl_refine
     inputs: [source, retarget_solve, hoi_solve, ground_truth, gt_convex, object_convex]
-    params: [sim.scene, sim.register, sim.grip, sim.select, sim.env, sim.ppo, sim.refine, sim.cem]
+    params: [sim.scene, sim.register, sim.grip, sim.select, sim.env, sim.ppo, sim.refine, sim.cem, sim.backend]
     export: {curve.png: "results/{dataset}/figures/{seq}_{variant}_rl_curve.png"}
   # calibration rows (issue 19): `static` (the object never moved) and `oracle` (the true HOI
   # through the C2Dex retargeting of Table III, then the same replay and refinement)
@@ -316,7 +318,7 @@ tasks:
   oracle_rl_refine:
     fn: tasks/sim.py:oracle_rl_refine
     inputs: [source, gt_retarget_solve, ground_truth, gt_convex]
-    params: [sim.scene, sim.grip, sim.select, sim.env, sim.ppo, sim.refine, sim.cem]
+    params: [sim.scene, sim.grip, sim.select, sim.env, sim.ppo, sim.refine, sim.cem, sim.backend]
   calibration:
     fn: tasks/sim.py:calibration
     scope: report

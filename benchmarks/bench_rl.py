@@ -11,6 +11,9 @@ or `--seq` a sequence folder:
   frames × substeps steps); the ratio of the median rates and the median of the pairs'
   ratios. The raw rollout runs the scene without the read-out sensors
   (`build_scene(sensors=False)`: the same physics, no sensor work or sensor output);
+- with `--warp N`: the same VecEnv on the MuJoCo Warp stepper (`sim.backend: warp`), N worlds,
+  on Warp's device (CUDA where present, else its CPU device), with the device's name
+  (`warp_env_frames_per_s`; kernels compiled before the timing);
 - `rl_refine` wall time per sequence at the default budget (pipeline.yaml `sim.env`,
   `sim.ppo`): training + the deterministic rollout (`rl_refine_s_per_seq`).
 
@@ -104,6 +107,25 @@ def paired_rates(mj, raw_mj, index, ref, cfg: EnvConfig, frames: int, blocks: in
     return vecs, raws, sim.substeps, vec_cpu, raw_cpu
 
 
+def warp_rate(mj, index, ref, cfg: EnvConfig, worlds: int, frames: int) -> dict:
+    """The VecEnv's env frames and physics steps per second with `worlds` Warp worlds."""
+    import warp as wp
+
+    wcfg = EnvConfig(**{**vars(cfg), "num_envs": worlds})
+    sim = BatchSim(mj, index, ref.fps, n=worlds, stepper="warp")
+    env = ResidualEnv(sim, ref, wcfg)
+    zeros = torch.zeros(worlds, env.num_actions)
+    env.step(zeros)                                 # compiles the kernels (cached after the first run)
+    start = time.perf_counter()
+    for _ in range(frames):
+        env.step(zeros)
+    dt = time.perf_counter() - start
+    device = wp.get_device(sim._warp.device)
+    return {"warp_device": f"{device.alias}: {device.name}", "warp_worlds": worlds, "warp_frames": frames,
+            "warp_env_frames_per_s": round(frames * worlds / dt, 1),
+            "warp_physics_steps_per_s": round(frames * worlds * sim.substeps / dt, 1)}
+
+
 def rollout_rate(mj, ref, cfg: EnvConfig, frames: int, substeps: int, states: np.ndarray,
                  first: np.ndarray) -> tuple[float, float]:
     """Raw `mujoco.rollout` of `mj` (the scene without read-out sensors) from the same states
@@ -133,6 +155,8 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=25, help="env steps in a timed block")
     ap.add_argument("--out", type=Path, default=ROOT / "results" / "bench" / "rl.json")
     ap.add_argument("--repeats", type=int, default=16, help="timed blocks (pairs)")
+    ap.add_argument("--warp", type=int, default=0, metavar="N",
+                    help="also time the VecEnv on the MuJoCo Warp stepper with N worlds (needs '.[warp]')")
     ap.add_argument("--no-train", action="store_true", help="skip the rl_refine timing")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -158,6 +182,8 @@ def main() -> None:
               "rollout_physics_steps_per_s_each": [round(b, 1) for b in raws],
               "machine": {"cpus": os.cpu_count(), "load_average_1_5_15_min_before": load,
                           "load_average_1_5_15_min_after": [round(x, 2) for x in os.getloadavg()]}}
+    if args.warp:
+        result.update(warp_rate(mj, index, ref, env_cfg, args.warp, args.frames))
     if not args.no_train:
         ppo_p = params["sim"]["ppo"]
         ppo = PPOConfig(**{**ppo_p, "hidden": tuple(ppo_p["hidden"])})

@@ -190,6 +190,16 @@ def _refine(ctx, oracle: bool) -> None:
         _train(ctx, oracle)
 
 
+BACKENDS = {"mujoco": "rollout", "warp": "warp"}   # `sim.backend` → the stepper of the refiner's copies
+
+
+def _stepper(ctx) -> str:
+    backend = ctx.params["sim.backend"]
+    if backend not in BACKENDS:
+        raise ValueError(f"sim.backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    return BACKENDS[backend]
+
+
 def _planning_scene(ctx, traj, scene: SceneConfig, start: np.ndarray, gravity: np.ndarray):
     """(model, index) a method's planner rolls out in: the *perceived* object's convex parts at
     the granted initial pose, its mass from their volume at `scene.density` (a method knows no
@@ -210,7 +220,8 @@ def _plan(ctx, oracle: bool) -> None:
     plan_model, plan_index = (model, index) if oracle else _planning_scene(
         ctx, traj, scene, gt.object.poses[0], gt.gravity)
     with torch_threads(1):
-        sim = BatchSim(plan_model, plan_index, traj.fps, n=cem.samples, threads=cem.threads, cfg=scene)
+        sim = BatchSim(plan_model, plan_index, traj.fps, n=cem.samples, threads=cem.threads, cfg=scene,
+                       stepper=_stepper(ctx))
         world = BatchSim(model, index, traj.fps, n=1, cfg=scene)
         try:
             if cem.feedback:   # re-planned from the executed state: what ran is the execution
@@ -245,7 +256,8 @@ def _train(ctx, oracle: bool) -> None:
     ppo = PPOConfig(**{**ctx.params["sim.ppo"], "hidden": tuple(ctx.params["sim.ppo.hidden"])})
     ref = make_reference(traj, index, follow, start=gt.object.poses[0], ctrl=ctrl)
     with torch_threads(1):
-        sim = BatchSim(model, index, traj.fps, n=env_cfg.num_envs, threads=env_cfg.threads, cfg=scene)
+        sim = BatchSim(model, index, traj.fps, n=env_cfg.num_envs, threads=env_cfg.threads, cfg=scene,
+                       stepper=_stepper(ctx))
         try:
             result = train_residual(sim, ref, env_cfg, ppo)
         finally:

@@ -9,7 +9,11 @@
   `MjData` is only written on a reset or where the sensors cannot answer (no such sensors in
   the model, more contacts than their slots, MuJoCo resetting the forward step): there its
   state is set back and `mj_forward` computes the same quantities;
-- `threads`: a Python thread pool over the copies calling `mj_step` (which releases the GIL).
+- `threads`: a Python thread pool over the copies calling `mj_step` (which releases the GIL);
+- `warp`: MuJoCo Warp, all copies as the worlds of one device data (`warp_stepper.py`; CUDA
+  where present, else Warp's CPU device), the same scene in float32; contacts and sites come
+  from a host forward pass of each copy's final state. Divergence is judged on the frame's
+  final state only (the CPU steppers check every substep).
 
 The readers (`object_pose`, `wrist_pose`, `joints`, `tips`, `object_velocity`) are
 vectorised over the state array, computed once per frame and returned read-only.
@@ -44,6 +48,8 @@ from scipy.spatial.transform import Rotation
 from c2dex_flow.joints import joint_columns
 
 from .scene import FINGERS, SceneConfig, SceneIndex
+
+STEPPERS = ("rollout", "threads", "warp")
 
 
 @dataclass
@@ -212,8 +218,8 @@ class BatchSim:
 
     def __init__(self, model: mujoco.MjModel, index: SceneIndex, fps: float, n: int = 1,
                  threads: int = 1, cfg: SceneConfig | None = None, stepper: str = "rollout"):
-        if stepper not in ("rollout", "threads"):
-            raise ValueError(f"stepper must be 'rollout' or 'threads', got {stepper!r}")
+        if stepper not in STEPPERS:
+            raise ValueError(f"stepper must be one of {', '.join(STEPPERS)}, got {stepper!r}")
         from mujoco import rollout
 
         self.stepper = stepper
@@ -247,6 +253,10 @@ class BatchSim:
             # the one-step forward pass runs in the calling thread: no second pool round trip
             self._fwd_pool = rollout.Rollout(nthread=0) if pooled else self._rollout_pool
             self._fwd_datas = [mujoco.MjData(model)] if pooled else self._thread_datas
+        self._warp = None
+        if stepper == "warp":
+            from .warp_stepper import WarpStepper
+            self._warp = WarpStepper(model, n)
         self._sensors = _Sensors(model, index)
         self._chunks = [list(range(i, n, self.threads)) for i in range(self.threads)]
         self.diverged = np.zeros(n, bool)
@@ -460,6 +470,22 @@ class BatchSim:
         if len(rest):
             self._settle(rest, ctrl, mpos, mquat)
 
+    def _warp_frame(self, ctrl, mpos, mquat, path_pos, path_quat) -> None:
+        nq, nv = self.model.nq, self.model.nv
+        live = np.flatnonzero(~self.diverged)
+        if len(live) == 0:
+            return
+        state = self._warp.run(self.state, ctrl, path_pos, path_quat)[live]
+        with np.errstate(invalid="ignore"):
+            bad = (~np.isfinite(state).all(axis=1)
+                   | ~(np.abs(state[:, 1 + nq:1 + nq + nv]).max(axis=1) <= self.cfg.max_speed))
+        self.diverged[live[bad]] = True
+        live, state = live[~bad], state[~bad]
+        self.state[live] = state
+        self._cache.clear()
+        if len(live):
+            self._settle(live, ctrl, mpos, mquat)
+
     def _read_sensors(self, envs: np.ndarray, sens: np.ndarray, t0: np.ndarray, t1: np.ndarray
                       ) -> np.ndarray:
         """Contact forces and fingertip sites of copies `envs` from their forward pass's sensor
@@ -531,6 +557,8 @@ class BatchSim:
         path_pos, path_quat = self.wrist_path(mpos, mquat)
         if self.stepper == "rollout":
             self._rollout(ctrl, mpos, mquat, path_pos, path_quat)
+        elif self.stepper == "warp":
+            self._warp_frame(ctrl, mpos, mquat, path_pos, path_quat)
         elif self._pool is None:
             self._run(range(self.n), ctrl, path_pos, path_quat)
         else:
