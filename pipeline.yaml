@@ -83,13 +83,18 @@ params:
     refine: cem            # rl_refine's refiner: cem (receding-horizon CEM, sim/plan.py; dev: docs/tuning.md) | ppo
     cem: {samples: 32, horizon: 20, commit: 4, iterations: 4, elites: 6, std: 0.3, min_std: 0.05,
           knots: 3, w_pos: 100.0, w_rot: 3.0, w_action: 2.0, diverged_cost: 1000.0, threads: 2,
-          feedback: true, seed: 0}                     # c2dex_flow/sim/plan.py PlannerConfig
+          feedback: true, seed: 0,
+          budget: 1000000, early_stop: true}        # c2dex_flow/sim/plan.py PlannerConfig; budget: copy-frames
+                                                    # per sequence, passes until the execution tracks
     env: {num_envs: 16, threads: 2, pos_scale: 0.02, rot_scale: 0.2, finger_scale: 0.15,
           rsi_fraction: 0.9, term_pos: 0.06, term_rot: 1.0, min_steps: 8, max_episode_length: 400,
           seed: 0}                                     # c2dex_flow/sim/rl_env.py EnvConfig
     ppo: {iterations: 40, steps_per_env: 24, learning_rate: 0.0003, epochs: 4, mini_batches: 4,
           entropy_coef: 0.0, gamma: 0.99, lam: 0.95, desired_kl: 0.01, hidden: [128, 128],
-          init_std: 0.37, head_gain: 0.01, seed: 0}   # 2-core CPU budget (docs/sim.md)
+          init_std: 0.37, head_gain: 0.01, seed: 0,     # 2-core CPU budget (docs/sim.md)
+          check_every: 10,                            # early stopping: the policy's execution tracks
+          curriculum: 0, curriculum_gravity: 0.0, curriculum_friction: 3.0,
+          curriculum_term: 2.9}                       # training assist, off (sim/curriculum.py)
   hoi:
     refine: true           # false: the imported HOI, unrefined (the keypoint pipelines of Table I)
     iterations: 1000
@@ -424,10 +429,13 @@ checks:
            margin: {above: 0}, finger_force: {above: 0}, thumb_force: {above: 0},
            approach_frames: {min: 0}, clearance: {min: 0}}
     env: {num_envs: {min: 1}, threads: {min: 1}, min_steps: {min: 0}, max_episode_length: {min: 1}}
-    ppo: {iterations: {min: 1}, steps_per_env: {min: 1}, mini_batches: {min: 1}, epochs: {min: 1}}
+    ppo: {iterations: {min: 1}, steps_per_env: {min: 1}, mini_batches: {min: 1}, epochs: {min: 1},
+          check_every: {min: 0}, curriculum: {min: 0}, curriculum_gravity: {min: 0}, curriculum_friction: {min: 0},
+          curriculum_term: {min: 0}}
     refine: {choices: [ppo, cem]}
+    backend: {choices: [mujoco, warp]}
     cem: {samples: {min: 1}, horizon: {min: 1}, commit: {min: 1}, iterations: {min: 1}, elites: {min: 1},
-          knots: {min: 1}, threads: {min: 1}, std: {above: 0}, min_std: {above: 0}}
+          knots: {min: 1}, threads: {min: 1}, std: {above: 0}, min_std: {above: 0}, budget: {min: 1}}
   arm: {robot: {choices: [g1]}, waist: {choices: [locked, free]}, velocity_scale: {above: 0, max: 1},
         ik: {pos_tol: {above: 0}, rot_tol_deg: {above: 0}},
         sim: {kp_arm: {above: 0}, kd_arm: {above: 0}, kp_wrist: {above: 0}, kd_wrist: {above: 0},

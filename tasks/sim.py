@@ -38,6 +38,7 @@ from c2dex_flow.robot import load_robot_hand
 from c2dex_flow.runtime import torch_threads
 from c2dex_flow.sim.alignment import initial_registration, register_poses
 from c2dex_flow.sim.batch import BatchSim, make_reference
+from c2dex_flow.sim.curriculum import Assist, training_model
 from c2dex_flow.sim.grip import (
     GripConfig,
     Holding,
@@ -46,8 +47,8 @@ from c2dex_flow.sim.grip import (
     plan_grasp,
     reconstructed_mass,
 )
-from c2dex_flow.sim.plan import PlannerConfig, execute, plan_residual, plan_with_feedback
-from c2dex_flow.sim.ppo import PPOConfig, rollout, select_execution, tracking_error, train_residual
+from c2dex_flow.sim.plan import PlannerConfig, execute, plan_until_tracked
+from c2dex_flow.sim.ppo import PPOConfig, rollout, select_execution, tracking_error, tracks, train_residual
 from c2dex_flow.sim.rl_env import EnvConfig
 from c2dex_flow.sim.scene import SceneConfig, build_scene
 
@@ -194,10 +195,7 @@ BACKENDS = {"mujoco": "rollout", "warp": "warp"}   # `sim.backend` → the stepp
 
 
 def _stepper(ctx) -> str:
-    backend = ctx.params["sim.backend"]
-    if backend not in BACKENDS:
-        raise ValueError(f"sim.backend must be one of {', '.join(BACKENDS)}, got {backend!r}")
-    return BACKENDS[backend]
+    return BACKENDS[ctx.params["sim.backend"]]       # its choices are checked at load (pipeline.yaml)
 
 
 def _planning_scene(ctx, traj, scene: SceneConfig, start: np.ndarray, gravity: np.ndarray):
@@ -223,18 +221,15 @@ def _plan(ctx, oracle: bool) -> None:
         sim = BatchSim(plan_model, plan_index, traj.fps, n=cem.samples, threads=cem.threads, cfg=scene,
                        stepper=_stepper(ctx))
         world = BatchSim(model, index, traj.fps, n=1, cfg=scene)
-        try:
-            if cem.feedback:   # re-planned from the executed state: what ran is the execution
-                ex, result = plan_with_feedback(sim, world, ref, env_cfg, cem)
-            else:
-                result = plan_residual(sim, ref, env_cfg, cem)
+        try:   # with feedback, what ran in the world is the execution
+            ex, result = plan_until_tracked(sim, world, ref, env_cfg, cem)
         finally:
             sim.close()
         actions = result.actions
         ctx.out.info["model_tracking_error_m"] = {"refined": result.tracking_error_m,
                                                   "open_loop": result.open_loop_tracking_error_m}
-        ctx.out.info["selected"] = "refined"
-        if not cem.feedback:
+        ctx.out.info["selected"] = "refined" if result.passes else "open_loop"
+        if ex is None:
             if ctx.params["sim.select"] and result.open_loop_cost < result.cost:   # the model decides
                 actions, ctx.out.info["selected"] = np.zeros_like(actions), "open_loop"
             ex = execute(world, ref, actions, env_cfg)
@@ -242,6 +237,8 @@ def _plan(ctx, oracle: bool) -> None:
     _curve_png(ctx.out.path("curve.png"), result.curve, "plan (every commit frames)", "best cost per frame")
     ctx.out.info.update({"refiner": "cem", "curve": [round(float(v), 4) for v in result.curve],
                          "train_s": result.seconds, "env_steps": result.env_frames,
+                         "env_steps_budget": cem.budget, "passes": result.passes, "stopped": result.stopped,
+                         "pass_costs": [round(float(c), 3) for c in result.pass_costs],
                          "model_cost": {"refined": result.cost, "open_loop": result.open_loop_cost}})
     _finish(ctx, ex, truth, "rl", "oracle" if oracle else traj.method)
 
@@ -255,11 +252,19 @@ def _train(ctx, oracle: bool) -> None:
     env_cfg = EnvConfig(**ctx.params["sim.env"])
     ppo = PPOConfig(**{**ctx.params["sim.ppo"], "hidden": tuple(ctx.params["sim.ppo.hidden"])})
     ref = make_reference(traj, index, follow, start=gt.object.poses[0], ctrl=ctrl)
+    curriculum = ppo.curriculum_config()
+    train_model = training_model(model, curriculum)     # the assist lives in a copy: never evaluated
+
+    def tracked(policy) -> bool:   # early stopping: the true physics, judged on the reconstruction
+        return tracks(rollout(BatchSim(model, index, traj.fps, n=1, cfg=scene), ref, policy, env_cfg),
+                      ref, env_cfg)
+
     with torch_threads(1):
-        sim = BatchSim(model, index, traj.fps, n=env_cfg.num_envs, threads=env_cfg.threads, cfg=scene,
+        sim = BatchSim(train_model, index, traj.fps, n=env_cfg.num_envs, threads=env_cfg.threads, cfg=scene,
                        stepper=_stepper(ctx))
         try:
-            result = train_residual(sim, ref, env_cfg, ppo)
+            assist = Assist(train_model, model, index.object_geoms, curriculum) if curriculum.on else None
+            result = train_residual(sim, ref, env_cfg, ppo, assist=assist, stop=tracked)
         finally:
             sim.close()
         ex = rollout(BatchSim(model, index, traj.fps, n=1, cfg=scene), ref, result.policy, env_cfg)
@@ -271,7 +276,10 @@ def _train(ctx, oracle: bool) -> None:
     torch.save(result.policy.state_dict(), ctx.out.path("policy.pt"))
     _curve_png(ctx.out.path("curve.png"), result.curve)
     ctx.out.info.update({"curve": [round(float(v), 4) for v in result.curve], "train_s": result.seconds,
-                         "env_steps": result.env_steps})
+                         "env_steps": result.env_steps,
+                         "env_steps_budget": ppo.iterations * ppo.steps_per_env * env_cfg.num_envs,
+                         "stopped_at_iteration": result.stopped_at,
+                         "curriculum": [{k: round(v, 4) for k, v in a.items()} for a in result.assist]})
     _finish(ctx, ex, truth, "rl", "oracle" if oracle else traj.method)
 
 

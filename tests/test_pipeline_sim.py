@@ -55,14 +55,16 @@ def test_rl_eval_writes_the_success_table(tmp_path):
 def test_rl_refine_plans_with_cem_in_the_perceived_object_scene(tmp_path):
     """`sim.refine: cem` through the real pipeline: the method plans in a scene of the perceived
     object (`object_convex` is computed for it), executes in the true one, and records its
-    planner's curve and budget; the oracle plans in the true scene."""
+    planner's curve, its passes and the frames it used against its budget; the oracle plans in
+    the true scene."""
     import json
 
     generate_sequence(tmp_path / "synth", 0, SynthConfig(n=1, seed=5, min_frames=30, max_frames=32,
                                                          objects=("005_tomato_soup_can",)))
     project = c2dex_project(tmp_path, tmp_path / "synth")
     tiny = ["--set", "sim.refine=cem", "--set", "sim.cem.samples=4", "--set", "sim.cem.elites=2",
-            "--set", "sim.cem.iterations=1", "--set", "sim.cem.horizon=4", "--set", "sim.cem.commit=2"]
+            "--set", "sim.cem.iterations=1", "--set", "sim.cem.horizon=4", "--set", "sim.cem.commit=2",
+            "--set", "sim.cem.early_stop=false", "--set", "sim.cem.budget=1000"]   # ~360 frames a pass
     run = project.c2dex("run", "rl_refine", "oracle_rl_refine", "-j", "2", *UPSTREAM, *tiny, timeout=900)
     assert " 0 failed, 0 skipped" in run.stdout
     found = {}
@@ -76,6 +78,9 @@ def test_rl_refine_plans_with_cem_in_the_perceived_object_scene(tmp_path):
         assert len(info["curve"]) == 15 and info["env_steps"] > 15 * 4 * 4   # 29 frames, 2 per plan
         assert (folder / "residual.npy").is_file() and (folder / "curve.png").is_file()
         assert info["selected"] == "refined" and info["model_tracking_error_m"]["refined"] >= 0
+        # the budget is honoured and counted: passes while another fits, then stop
+        assert info["env_steps_budget"] == 1000 and info["env_steps"] <= 1000
+        assert info["passes"] == len(info["pass_costs"]) >= 2 and info["stopped"] == "budget"
 
 
 @pytest.mark.slow

@@ -92,3 +92,56 @@ def test_feedback_in_the_model_itself_is_the_open_loop_plan(scene):
     assert np.allclose(result.actions, open_loop.actions, atol=1e-12)
     assert ex.valid and tracking_error(ex, ref) == pytest.approx(open_loop.tracking_error_m, abs=1e-6)
     assert result.tracking_error_m == pytest.approx(open_loop.tracking_error_m, abs=1e-6)
+
+
+def test_early_stopping_costs_one_model_rollout_where_the_open_loop_tracks(scene):
+    """The zero residual keeps the object within the env's thresholds (12 mm < `term_pos` 6 cm):
+    nothing is planned, one rollout of the model's copies is spent, and replay is executed."""
+    from c2dex_flow.sim.plan import plan_until_tracked
+    from c2dex_flow.sim.ppo import tracks
+
+    model, index, ref = scene
+    sim = BatchSim(model, index, FPS, n=CFG.samples, threads=CFG.threads)
+    try:
+        ex, result = plan_until_tracked(sim, BatchSim(model, index, FPS, n=1), ref, ENV, CFG)
+    finally:
+        sim.close()
+    assert result.passes == 0 and result.stopped == "open loop tracks"
+    assert result.env_frames == CFG.samples * (T - 1) and not result.actions.any()
+    assert ex.valid and tracks(ex, ref, ENV)
+    plain = replay(BatchSim(model, index, FPS, n=1), ref)
+    assert np.allclose(ex.obj_transl, plain.obj_transl, atol=1e-9)
+
+
+def test_passes_run_until_one_tracks_or_the_budget_is_spent(scene):
+    """With thresholds the zero residual breaks (5 mm), passes of new seeds run while the budget
+    allows another; the cheapest is kept, and the frames used stay within the budget. Where a
+    pass tracks (within 11 mm, which a stronger plan meets and the zero residual does not), it stops."""
+    from dataclasses import replace
+
+    from c2dex_flow.sim.plan import plan_until_tracked
+    from c2dex_flow.sim.ppo import tracks
+
+    model, index, ref = scene
+    one = _plan(scene).env_frames
+    tight = EnvConfig(num_envs=1, threads=1, term_pos=0.005)
+    cfg = replace(CFG, budget=int(2.5 * one) + 2 * CFG.samples * (T - 1), feedback=False)
+    sim = BatchSim(model, index, FPS, n=CFG.samples, threads=CFG.threads)
+    try:
+        ex, result = plan_until_tracked(sim, BatchSim(model, index, FPS, n=1), ref, tight, cfg)
+        assert ex is None                                   # open loop: the caller executes the actions
+        assert result.stopped == "budget" and result.passes == 2 and len(result.pass_costs) == 2
+        assert result.env_frames <= cfg.budget
+        assert result.cost == min(result.pass_costs) and result.pass_costs[0] != result.pass_costs[1]
+    finally:
+        sim.close()
+    # a stronger pass keeps the object within 11 mm (measured 8.8), the zero residual not (14.8)
+    strong = replace(cfg, samples=16, iterations=3, elites=4)
+    loose = EnvConfig(num_envs=1, threads=1, term_pos=0.011)
+    assert not tracks(replay(BatchSim(model, index, FPS, n=1), ref), ref, loose)
+    sim = BatchSim(model, index, FPS, n=strong.samples, threads=strong.threads)
+    try:
+        _, stopped = plan_until_tracked(sim, BatchSim(model, index, FPS, n=1), ref, loose, strong)
+    finally:
+        sim.close()
+    assert stopped.stopped == "tracks" and stopped.passes == 1

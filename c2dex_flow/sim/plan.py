@@ -35,12 +35,12 @@ scene only for the `oracle` calibration row (perfect perception). Deterministic 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from .batch import BatchSim, Reference
-from .ppo import tracking_error
+from .ppo import tracking_error, tracks
 from .replay import Executed, record
 from .rl_env import EnvConfig, ResidualEnv, _angle
 
@@ -65,10 +65,12 @@ class PlannerConfig:
     threads: int = 2
     feedback: bool = True       # re-plan from the executed state (plan_with_feedback), else open loop
     seed: int = 0
+    budget: int = 1_000_000     # copy-frames a sequence may use: passes (seed, seed + 1, …) until one tracks
+    early_stop: bool = True     # stop once an execution tracks the followed trajectory (`tracks`)
 
     def __post_init__(self) -> None:
         problems = []
-        for name in ("samples", "horizon", "commit", "iterations", "elites", "knots", "threads"):
+        for name in ("samples", "horizon", "commit", "iterations", "elites", "knots", "threads", "budget"):
             if getattr(self, name) < 1:
                 problems.append(f"{name} must be ≥ 1, got {getattr(self, name)}")
         if self.elites > self.samples:
@@ -91,6 +93,9 @@ class PlanResult:
     seconds: float = 0.0
     env_frames: int = 0                 # copy-frames simulated
     curve: list[float] = field(default_factory=list)   # the best sample's cost of each plan, per frame
+    passes: int = 1                     # planning passes run (`plan_until_tracked`); 0: the open loop tracked
+    stopped: str = "single pass"        # why planning ended: "open loop tracks", "tracks", "budget"
+    pass_costs: list[float] = field(default_factory=list)   # each pass's cost
 
 
 def _smooth_noise(rng: np.random.Generator, n: int, h: int, dim: int, knots: int) -> np.ndarray:
@@ -242,22 +247,73 @@ def plan_with_feedback(sim: BatchSim, world: BatchSim, ref: Reference, env_cfg: 
         return env.targets(np.repeat(actions[k][None], world.n, 0))
 
     ex = record(world, 0, T, drive)
-    costs = [float(frame_cost(ex.obj_rot[[k]], ex.obj_transl[[k]], ref, k, actions[[k]],
-                              ~np.isfinite(ex.obj_transl[[k]]).all(axis=1), cfg)[0]) for k in range(1, T)]
     open_cost, open_err = _sequence_cost(model, env_cfg, np.zeros_like(actions))
-    return ex, PlanResult(actions, float(sum(costs)), open_cost, tracking_error(ex, ref), open_err,
-                          time.perf_counter() - start, model.frames, curve)
+    return ex, PlanResult(actions, executed_cost(ex, ref, actions, cfg), open_cost, tracking_error(ex, ref),
+                          open_err, time.perf_counter() - start, model.frames, curve)
+
+
+def plan_until_tracked(sim: BatchSim, world: BatchSim, ref: Reference, env_cfg: EnvConfig,
+                       cfg: PlannerConfig) -> tuple[Executed | None, PlanResult]:
+    """The refiner's budget and early stopping (issue 21): with `early_stop`, nothing is planned
+    where the zero residual already `tracks` the followed trajectory in the planning model (a
+    sequence open-loop replay executes costs one model rollout); otherwise passes with seeds
+    `seed`, `seed + 1`, … (`plan_with_feedback`, or `plan_residual` without `feedback`) run
+    until one's execution tracks it — the world's (as its tracker sees it) with feedback, the
+    model's prediction without — or the next pass would exceed `budget` copy-frames (the first
+    always runs). The pass that tracks is kept, else the cheapest. Judged on the followed (reconstructed) trajectory only, never on the
+    truth. Returns the world's execution (None without feedback: the caller executes the
+    actions) and the kept pass, its `env_frames` the whole sequence's."""
+    start = time.perf_counter()
+    T = ref.n_frames
+    frames = 0
+    if cfg.early_stop:
+        zero = np.zeros((T, 6 + sim.model.nu))
+        predicted = execute(sim, ref, zero, env_cfg)
+        frames += sim.n * (T - 1)
+        if tracks(predicted, ref, env_cfg):
+            err, cost = tracking_error(predicted, ref), executed_cost(predicted, ref, zero, cfg)
+            return (execute(world, ref, zero, env_cfg) if cfg.feedback else None), PlanResult(
+                zero, cost, cost, err, err, time.perf_counter() - start, frames, [],
+                passes=0, stopped="open loop tracks")
+    best: tuple[Executed | None, PlanResult] | None = None
+    costs: list[float] = []
+    stopped = "budget"
+    while True:
+        pcfg = replace(cfg, seed=cfg.seed + len(costs))
+        if cfg.feedback:
+            ex, res = plan_with_feedback(sim, world, ref, env_cfg, pcfg)
+            judged = ex
+        else:
+            res, ex = plan_residual(sim, ref, env_cfg, pcfg), None
+            judged = execute(sim, ref, res.actions, env_cfg)      # the model's prediction
+            frames += sim.n * (T - 1)
+        frames += res.env_frames
+        costs.append(res.cost)
+        if cfg.early_stop and tracks(judged, ref, env_cfg):
+            best, stopped = (ex, res), "tracks"        # the pass that tracks, whatever it costs
+            break
+        if best is None or res.cost < best[1].cost:
+            best = (ex, res)
+        if frames + res.env_frames > cfg.budget:
+            break
+    ex, res = best
+    return ex, replace(res, seconds=time.perf_counter() - start, env_frames=frames, passes=len(costs),
+                       stopped=stopped, pass_costs=costs)
 
 
 def _sequence_cost(model: _Model, env_cfg: EnvConfig, actions: np.ndarray) -> tuple[float, float]:
     """(cost, `tracking_error`) of a whole residual sequence executed from frame 0 in the model."""
     ex = execute(model.sim, model.ref, actions, env_cfg)
     model.frames += model.sim.n * (len(actions) - 1)
-    frames = np.arange(1, ex.n_frames)
-    bad = ~np.isfinite(ex.obj_transl[1:]).all(axis=1)
-    cost = sum(float(frame_cost(ex.obj_rot[[k]], ex.obj_transl[[k]], model.ref, k, actions[[k]],
-                                bad[[k - 1]], model.cfg)[0]) for k in frames)
-    return cost, tracking_error(ex, model.ref)
+    return executed_cost(ex, model.ref, actions, model.cfg), tracking_error(ex, model.ref)
+
+
+def executed_cost(ex: Executed, ref: Reference, actions: np.ndarray, cfg: PlannerConfig) -> float:
+    """The planner's cost (`frame_cost`, summed over frames 1…T−1) of an execution driven by the
+    residual sequence `actions` (T, 6 + nu)."""
+    bad = ~np.isfinite(ex.obj_transl).all(axis=1)
+    return float(sum(frame_cost(ex.obj_rot[[k]], ex.obj_transl[[k]], ref, k, actions[[k]], bad[[k]], cfg)[0]
+                     for k in range(1, ex.n_frames)))
 
 
 def execute(sim: BatchSim, ref: Reference, actions: np.ndarray, env_cfg: EnvConfig) -> Executed:
@@ -275,4 +331,5 @@ def execute(sim: BatchSim, ref: Reference, actions: np.ndarray, env_cfg: EnvConf
     return record(sim, 0, ref.n_frames, drive)
 
 
-__all__ = ["PlanResult", "PlannerConfig", "execute", "frame_cost", "plan_residual", "plan_with_feedback"]
+__all__ = ["PlanResult", "PlannerConfig", "execute", "executed_cost", "frame_cost", "plan_residual",
+           "plan_until_tracked", "plan_with_feedback"]

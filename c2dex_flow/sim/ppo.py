@@ -13,14 +13,16 @@ import contextlib
 import io
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
 
 from .batch import BatchSim, Reference
+from .curriculum import Assist, CurriculumConfig
 from .replay import Executed, record
-from .rl_env import EnvConfig, ResidualEnv
+from .rl_env import EnvConfig, ResidualEnv, _angle
 
 log = logging.getLogger("c2dex_flow.sim.ppo")
 
@@ -40,6 +42,21 @@ class PPOConfig:
     init_std: float = 0.37          # ManipTrans: log-std −1
     head_gain: float = 0.01
     seed: int = 0
+    check_every: int = 0            # iterations between early-stopping checks (`stop`); 0: never
+    curriculum: int = 0             # iterations of the training assist's ramp (sim/curriculum.py); 0: off
+    curriculum_gravity: float = 0.0
+    curriculum_friction: float = 3.0
+    curriculum_term: float = 2.9
+
+    def __post_init__(self) -> None:
+        if self.curriculum and self.curriculum >= self.iterations:
+            raise ValueError(f"sim.ppo: curriculum ({self.curriculum} iterations) must end before training "
+                             f"does ({self.iterations}): the last policy would be trained with help")
+        self.curriculum_config()          # its own checks
+
+    def curriculum_config(self) -> CurriculumConfig:
+        return CurriculumConfig(self.curriculum, self.curriculum_gravity, self.curriculum_friction,
+                                self.curriculum_term)
 
 
 @dataclass
@@ -48,6 +65,8 @@ class TrainResult:
     curve: list[float] = field(default_factory=list)     # mean per-step reward per iteration
     seconds: float = 0.0
     env_steps: int = 0
+    stopped_at: int | None = None    # the iteration after which an early-stopping check passed
+    assist: list[dict[str, float]] = field(default_factory=list)   # the curriculum's factors per iteration
 
 
 def train_config(cfg: PPOConfig) -> dict:
@@ -75,26 +94,41 @@ def _scale_head(actor: torch.nn.Module, gain: float) -> None:
         last.bias.zero_()
 
 
-def train_residual(sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: PPOConfig) -> TrainResult:
-    """Train a residual policy on `ref` in the copies of `sim` (see module)."""
+def train_residual(sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: PPOConfig,
+                   assist: Assist | None = None, stop: Callable[[torch.nn.Module], bool] | None = None
+                   ) -> TrainResult:
+    """Train a residual policy on `ref` in the copies of `sim` (see module). `assist` (the
+    curriculum, on `sim`'s own model copy) is applied before each iteration; every
+    `cfg.check_every` iterations once the assist is gone, `stop(policy)` (e.g. its deterministic
+    execution `tracks` the reconstruction) may end training early."""
     from rsl_rl.runners import OnPolicyRunner
 
     torch.manual_seed(cfg.seed)
     np.random.seed(cfg.seed)
     env = ResidualEnv(sim, ref, EnvConfig(**{**vars(env_cfg), "seed": cfg.seed}))
+    env.base_cfg = env.cfg
     start = time.perf_counter()
+    curve: list[float] = []
+    applied: list[dict[str, float]] = []
+    stopped_at = None
     with contextlib.redirect_stdout(io.StringIO()):
         runner = OnPolicyRunner(env, train_config(cfg), log_dir=None, device="cpu")
         _scale_head(runner.alg.actor, cfg.head_gain)
-        curve = []
         env.mean_reward()
         for it in range(cfg.iterations):
+            if assist is not None:
+                applied.append(assist.set(it, env))
             runner.learn(1)
             curve.append(env.mean_reward())
             log.debug("PPO iteration %d: mean reward %.3f", it, curve[-1])
+            helped = assist is not None and assist.scale(it) > 0     # this iteration trained with help
+            if stop is not None and cfg.check_every and (it + 1) % cfg.check_every == 0 and not helped:
+                if stop(runner.get_inference_policy()):
+                    stopped_at = it + 1
+                    break
     policy = runner.get_inference_policy()
     return TrainResult(policy, curve, time.perf_counter() - start,
-                       cfg.iterations * cfg.steps_per_env * env.num_envs)
+                       len(curve) * cfg.steps_per_env * env.num_envs, stopped_at, applied)
 
 
 def rollout(sim: BatchSim, ref: Reference, policy: torch.nn.Module | None, env_cfg: EnvConfig) -> Executed:
@@ -124,6 +158,17 @@ def tracking_error(ex: Executed, ref: Reference) -> float:
     if not ex.valid:
         return float("inf")
     return float(np.linalg.norm(ex.obj_transl - ref.obj_transl, axis=1).mean())
+
+
+def tracks(ex: Executed, ref: Reference, cfg) -> bool:
+    """Whether an execution's object stays within the env's termination thresholds of the object
+    trajectory it was asked to follow (`cfg.term_pos` m, `cfg.term_rot` rad: `EnvConfig`) on every
+    frame: the refiners' early-stopping test (the reconstruction, never the truth)."""
+    if not ex.valid:
+        return False
+    d = np.linalg.norm(ex.obj_transl - ref.obj_transl, axis=1)
+    theta = _angle(ex.obj_rot, ref.obj_rot)
+    return bool((d <= cfg.term_pos).all() and (theta <= cfg.term_rot).all())
 
 
 def select_execution(refined: Executed, open_loop: Executed, ref: Reference) -> tuple[Executed, str]:
