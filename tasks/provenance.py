@@ -4,6 +4,8 @@ import json
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 
 def generator(source) -> str:
     """What made the sequence: SynthHOI's `gt/meta.json` `generator`, else the dataset adapter."""
@@ -25,11 +27,25 @@ def budget(params) -> str:
     if p["sim.refine"] == "cem":
         c = p["sim.cem"]
         refiner = (f"CEM {c['samples']} samples × {c['iterations']} iterations over {c['horizon']} frames"
-                   + (f", re-planned every {c['commit']} frames" if c["feedback"] else ", open loop"))
+                   + (f", re-planned every {c['commit']} frames" if c["feedback"] else ", open loop")
+                   + f", passes within {c['budget']:,} copy-frames"
+                   + (" until the execution tracks" if c["early_stop"] else ""))
     else:
         refiner = f"PPO {p['sim.ppo.iterations']} iterations × {p['sim.env.num_envs']} envs"
     return (f"budget: HOI {p['hoi.iterations']} iterations, retargeting "
             f"{p['retarget.solve.iterations']} iterations, {refiner}")
+
+
+def budget_used(artifacts: dict) -> str:
+    """What the refinement of these executions actually simulated, from their manifests."""
+    used = [a.info.get("env_steps") for a in artifacts.values()]
+    used = [int(u) for u in used if u is not None]
+    if not used:
+        return "refinement frames not recorded"
+    early = sum(1 for a in artifacts.values() if a.info.get("stopped") in ("tracks", "open loop tracks")
+                or a.info.get("stopped_at_iteration") is not None)
+    return (f"refinement used a median {int(np.median(used)):,} env frames per sequence (max {max(used):,}); "
+            f"{early} of {len(used)} stopped early")
 
 
 def collect(artifacts: dict, name_of: Callable[[str, dict], str | None], columns, table: str | None = None

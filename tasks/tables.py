@@ -6,7 +6,7 @@ and counts in the paper's style (26/45) in the Markdown and LaTeX.
 
 import math
 
-from c2dex_tasks.provenance import budget, collect
+from c2dex_tasks.provenance import budget, budget_used, collect
 
 from c2dex_flow.metrics.execution import CALIBRATION
 from c2dex_flow.report.tables import count_cell, latex_tabular, markdown_table, method_means
@@ -71,7 +71,8 @@ def _success_table(ctx, methods: dict[str, str], stem: str, what: str) -> None:
         "error ≤ the threshold; an invalid execution fails. Lifted: the object's peak rise is at least "
         "half the true one; carried %: truly held frames with the object within 3 cm and 30° of the "
         "truth. ATEs are means over valid executions. Calibration: static = the object never moved "
-        "(what doing nothing scores); oracle = the true HOI through the same retargeting and physics.")
+        "(what doing nothing scores); oracle = the true HOI through the same retargeting and physics. "
+        f"Budget actually used: {budget_used(ctx.input('rl_refine'))}.")
     _write(ctx, stem, ["method", "n_seq", *E2E_COLUMNS], E2E_MD, E2E_TEX, rows, typeset, caption, 3)
 
 

@@ -22,9 +22,11 @@ RANK = {"full": 0, "kp_vector": 1, "kp_dexpilot": 2, "wo_cc": 3, "wo_lap": 4, "w
 
 def known_rl(ctx):
     """Sequence i of variant v (rank r): relaxed success when i >= r, strict when i >= r + 1;
-    ATE-pos 0.01 (r + 1) + 0.001 i, ATE-rot 0.1 r (an invalid execution, NaN, for r = 5, i = 0)."""
+    ATE-pos 0.01 (r + 1) + 0.001 i, ATE-rot 0.1 r (an invalid execution, NaN, for r = 5, i = 0);
+    1000 (i + 1) refinement frames, sequence 0 stopped early."""
     i = int(ctx.source.files["value"].read_text())
     r = RANK[ctx.params["tag"]]
+    ctx.out.info.update({"env_steps": 1000 * (i + 1), "stopped": "tracks" if i == 0 else "budget"})
     bad = r == 5 and i == 0
     ctx.out.write_table("metrics", {
         "stage": ["rl"], "method": ["x"], "generator": ["fixture-v2"],
@@ -163,6 +165,8 @@ def test_e2e_table_fractions_means_and_paper_counts(project):
     assert "dataset 'fixture' (3 sequences, generator fixture-v2; budget: HOI 7 iterations" in md
     assert "profile" not in md                                 # the numbers, not a label that could lie
     assert "PPO 3 iterations × 2 envs" in md
+    assert ("Budget actually used: refinement used a median 2,000 env frames per sequence (max 3,000); "
+            "3 of 9 stopped early") in md
 
 
 def test_ablation_counts_an_invalid_execution_as_a_failure(project):
