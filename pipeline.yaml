@@ -13,6 +13,7 @@ datasets:
   synth3_accept: {adapter: synthetic, root: data/accept3}     # docs/tuning.md: synthhoi-v3 (seed 444), acceptance of 2026-12-22
   synth3_accept5: {adapter: synthetic, root: data/accept5}    # docs/tuning.md: synthhoi-v3 (seed 555), acceptance of the `oppose` variant; the planner's dev set since
   synth3_accept6: {adapter: synthetic, root: data/accept6}    # docs/tuning.md: synthhoi-v3 (seed 666), acceptance of `sim.refine: cem`
+  synth3_accept7: {adapter: synthetic, root: data/accept7}    # docs/tuning.md: synthhoi-v3 (seed 777), acceptance of the refiner's budget
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
     root: data/dexycb
@@ -84,7 +85,7 @@ params:
     cem: {samples: 32, horizon: 20, commit: 4, iterations: 4, elites: 6, std: 0.3, min_std: 0.05,
           knots: 3, w_pos: 100.0, w_rot: 3.0, w_action: 2.0, diverged_cost: 1000.0, threads: 2,
           feedback: true, seed: 0,
-          budget: 1000000, early_stop: true}        # c2dex_flow/sim/plan.py PlannerConfig; budget: copy-frames
+          budget: 300000, early_stop: true}         # c2dex_flow/sim/plan.py PlannerConfig; budget: copy-frames
                                                     # per sequence, passes until the execution tracks
     env: {num_envs: 16, threads: 2, pos_scale: 0.02, rot_scale: 0.2, finger_scale: 0.15,
           rsi_fraction: 0.9, term_pos: 0.06, term_rot: 1.0, min_steps: 8, max_episode_length: 400,
