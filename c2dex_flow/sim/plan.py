@@ -65,7 +65,7 @@ class PlannerConfig:
     threads: int = 2
     feedback: bool = True       # re-plan from the executed state (plan_with_feedback), else open loop
     seed: int = 0
-    budget: int = 1_000_000     # copy-frames a sequence may use: passes (seed, seed + 1, …) until one tracks
+    budget: int = 300_000       # copy-frames a sequence may use: passes (seed, seed + 1, …) until one tracks
     early_stop: bool = True     # stop once an execution tracks the followed trajectory (`tracks`)
 
     def __post_init__(self) -> None:
