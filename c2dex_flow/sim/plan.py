@@ -260,9 +260,10 @@ def plan_until_tracked(sim: BatchSim, world: BatchSim, ref: Reference, env_cfg: 
     `seed`, `seed + 1`, … (`plan_with_feedback`, or `plan_residual` without `feedback`) run
     until one's execution tracks it — the world's (as its tracker sees it) with feedback, the
     model's prediction without — or the next pass would exceed `budget` copy-frames (the first
-    always runs). The pass that tracks is kept, else the cheapest. Judged on the followed (reconstructed) trajectory only, never on the
-    truth. Returns the world's execution (None without feedback: the caller executes the
-    actions) and the kept pass, its `env_frames` the whole sequence's."""
+    always runs). The pass that tracks is kept, else the cheapest. Judged on the followed
+    (reconstructed) trajectory only, never on the truth. Returns the world's execution (None
+    without feedback: the caller executes the actions) and the kept pass, its `env_frames` the
+    whole sequence's."""
     start = time.perf_counter()
     T = ref.n_frames
     frames = 0
