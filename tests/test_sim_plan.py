@@ -41,6 +41,17 @@ def _plan(scene, cfg=CFG):
         sim.close()
 
 
+def _in_copies(scene, plan, env=ENV, cfg=CFG):
+    """`plan(copies, world, ref, env, cfg)` with `cfg.samples` planning copies and a one-copy world
+    of the scene (`plan_with_feedback`, `plan_until_tracked`)."""
+    model, index, ref = scene
+    sim = BatchSim(model, index, FPS, n=cfg.samples, threads=cfg.threads)
+    try:
+        return plan(sim, BatchSim(model, index, FPS, n=1), ref, env, cfg)
+    finally:
+        sim.close()
+
+
 def test_the_plan_raises_the_wrist_and_follows_the_object_better(scene):
     model, index, ref = scene
     result = _plan(scene)
@@ -83,11 +94,7 @@ def test_feedback_in_the_model_itself_is_the_open_loop_plan(scene):
     from c2dex_flow.sim.plan import plan_with_feedback
 
     model, index, ref = scene
-    sim = BatchSim(model, index, FPS, n=CFG.samples, threads=CFG.threads)
-    try:
-        ex, result = plan_with_feedback(sim, BatchSim(model, index, FPS, n=1), ref, ENV, CFG)
-    finally:
-        sim.close()
+    ex, result = _in_copies(scene, plan_with_feedback)
     open_loop = _plan(scene)
     assert np.allclose(result.actions, open_loop.actions, atol=1e-12)
     assert ex.valid and tracking_error(ex, ref) == pytest.approx(open_loop.tracking_error_m, abs=1e-6)
@@ -101,11 +108,7 @@ def test_early_stopping_costs_one_model_rollout_where_the_open_loop_tracks(scene
     from c2dex_flow.sim.ppo import tracks
 
     model, index, ref = scene
-    sim = BatchSim(model, index, FPS, n=CFG.samples, threads=CFG.threads)
-    try:
-        ex, result = plan_until_tracked(sim, BatchSim(model, index, FPS, n=1), ref, ENV, CFG)
-    finally:
-        sim.close()
+    ex, result = _in_copies(scene, plan_until_tracked)
     assert result.passes == 0 and result.stopped == "open loop tracks"
     assert result.env_frames == CFG.samples * (T - 1) and not result.actions.any()
     assert ex.valid and tracks(ex, ref, ENV)
@@ -126,22 +129,14 @@ def test_passes_run_until_one_tracks_or_the_budget_is_spent(scene):
     one = _plan(scene).env_frames
     tight = EnvConfig(num_envs=1, threads=1, term_pos=0.005)
     cfg = replace(CFG, budget=int(2.5 * one) + 2 * CFG.samples * (T - 1), feedback=False)
-    sim = BatchSim(model, index, FPS, n=CFG.samples, threads=CFG.threads)
-    try:
-        ex, result = plan_until_tracked(sim, BatchSim(model, index, FPS, n=1), ref, tight, cfg)
-        assert ex is None                                   # open loop: the caller executes the actions
-        assert result.stopped == "budget" and result.passes == 2 and len(result.pass_costs) == 2
-        assert result.env_frames <= cfg.budget
-        assert result.cost == min(result.pass_costs) and result.pass_costs[0] != result.pass_costs[1]
-    finally:
-        sim.close()
+    ex, result = _in_copies(scene, plan_until_tracked, tight, cfg)
+    assert ex is None                                   # open loop: the caller executes the actions
+    assert result.stopped == "budget" and result.passes == 2 and len(result.pass_costs) == 2
+    assert result.env_frames <= cfg.budget
+    assert result.cost == min(result.pass_costs) and result.pass_costs[0] != result.pass_costs[1]
     # a stronger pass keeps the object within 11 mm (measured 8.8), the zero residual not (14.8)
     strong = replace(cfg, samples=16, iterations=3, elites=4)
     loose = EnvConfig(num_envs=1, threads=1, term_pos=0.011)
     assert not tracks(replay(BatchSim(model, index, FPS, n=1), ref), ref, loose)
-    sim = BatchSim(model, index, FPS, n=strong.samples, threads=strong.threads)
-    try:
-        _, stopped = plan_until_tracked(sim, BatchSim(model, index, FPS, n=1), ref, loose, strong)
-    finally:
-        sim.close()
+    _, stopped = _in_copies(scene, plan_until_tracked, loose, strong)
     assert stopped.stopped == "tracks" and stopped.passes == 1

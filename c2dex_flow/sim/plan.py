@@ -96,6 +96,7 @@ class PlanResult:
     passes: int = 1                     # planning passes run (`plan_until_tracked`); 0: the open loop tracked
     stopped: str = "single pass"        # why planning ended: "open loop tracks", "tracks", "budget"
     pass_costs: list[float] = field(default_factory=list)   # each pass's cost
+    predicted: Executed | None = None   # the plan executed open loop in the model (`plan_residual`)
 
 
 def _smooth_noise(rng: np.random.Generator, n: int, h: int, dim: int, knots: int) -> np.ndarray:
@@ -201,10 +202,10 @@ def plan_residual(sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: Planne
         t += c
         if progress is not None:
             progress(t, T - 1)
-    plan_cost, plan_err = _sequence_cost(model, env_cfg, actions)
-    open_cost, open_err = _sequence_cost(model, env_cfg, np.zeros_like(actions))
+    plan_cost, plan_err, predicted = _sequence_cost(model, env_cfg, actions)
+    open_cost, open_err, _ = _sequence_cost(model, env_cfg, np.zeros_like(actions))
     return PlanResult(actions, plan_cost, open_cost, plan_err, open_err, time.perf_counter() - start,
-                      model.frames, curve)
+                      model.frames, curve, predicted=predicted)
 
 
 def plan_with_feedback(sim: BatchSim, world: BatchSim, ref: Reference, env_cfg: EnvConfig,
@@ -247,7 +248,7 @@ def plan_with_feedback(sim: BatchSim, world: BatchSim, ref: Reference, env_cfg: 
         return env.targets(np.repeat(actions[k][None], world.n, 0))
 
     ex = record(world, 0, T, drive)
-    open_cost, open_err = _sequence_cost(model, env_cfg, np.zeros_like(actions))
+    open_cost, open_err, _ = _sequence_cost(model, env_cfg, np.zeros_like(actions))
     return ex, PlanResult(actions, executed_cost(ex, ref, actions, cfg), open_cost, tracking_error(ex, ref),
                           open_err, time.perf_counter() - start, model.frames, curve)
 
@@ -286,8 +287,7 @@ def plan_until_tracked(sim: BatchSim, world: BatchSim, ref: Reference, env_cfg: 
             judged = ex
         else:
             res, ex = plan_residual(sim, ref, env_cfg, pcfg), None
-            judged = execute(sim, ref, res.actions, env_cfg)      # the model's prediction
-            frames += sim.n * (T - 1)
+            judged = res.predicted
         frames += res.env_frames
         costs.append(res.cost)
         if cfg.early_stop and tracks(judged, ref, env_cfg):
@@ -302,11 +302,13 @@ def plan_until_tracked(sim: BatchSim, world: BatchSim, ref: Reference, env_cfg: 
                        stopped=stopped, pass_costs=costs)
 
 
-def _sequence_cost(model: _Model, env_cfg: EnvConfig, actions: np.ndarray) -> tuple[float, float]:
-    """(cost, `tracking_error`) of a whole residual sequence executed from frame 0 in the model."""
+def _sequence_cost(model: _Model, env_cfg: EnvConfig, actions: np.ndarray
+                   ) -> tuple[float, float, Executed]:
+    """(cost, `tracking_error`, the execution) of a whole residual sequence executed from frame
+    0 in the model."""
     ex = execute(model.sim, model.ref, actions, env_cfg)
     model.frames += model.sim.n * (len(actions) - 1)
-    return executed_cost(ex, model.ref, actions, model.cfg), tracking_error(ex, model.ref)
+    return executed_cost(ex, model.ref, actions, model.cfg), tracking_error(ex, model.ref), ex
 
 
 def executed_cost(ex: Executed, ref: Reference, actions: np.ndarray, cfg: PlannerConfig) -> float:

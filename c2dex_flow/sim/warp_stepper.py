@@ -22,6 +22,8 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from c2dex_flow.geometry._warp_runtime import quiet_warp
+
 _PARTS = (("time", mujoco.mjtState.mjSTATE_TIME), ("qpos", mujoco.mjtState.mjSTATE_QPOS),
           ("qvel", mujoco.mjtState.mjSTATE_QVEL), ("act", mujoco.mjtState.mjSTATE_ACT))
 
@@ -31,7 +33,6 @@ def warp_import():
     try:
         import warp
 
-        from c2dex_flow.geometry._warp_runtime import quiet_warp
         with quiet_warp():            # mujoco_warp initialises Warp on import: no banner
             import mujoco_warp
     except ImportError as exc:
@@ -45,9 +46,6 @@ class WarpStepper:
     def __init__(self, model: mujoco.MjModel, n: int, device: str | None = None,
                  nconmax: int = 256, njmax: int = 2048):
         wp, mjw = warp_import()
-        from c2dex_flow.geometry._warp_runtime import quiet_warp
-
-        self._quiet = quiet_warp
         self._wp, self._mjw = wp, mjw
         self.device = device or ("cuda" if wp.is_cuda_available() else "cpu")
         full = mujoco.mjtState.mjSTATE_FULLPHYSICS
@@ -75,7 +73,7 @@ class WarpStepper:
         the states after the S substeps, (n, nstate), float64."""
         wp, mjw, d = self._wp, self._mjw, self.data
         s = self.slices
-        with self._quiet(), wp.ScopedDevice(self.device):   # (the first frame compiles, quietly)
+        with quiet_warp(), wp.ScopedDevice(self.device):   # (the first frame compiles, quietly)
             d.time.assign(state[:, s["time"]][:, 0].astype(np.float32))
             d.qpos.assign(state[:, s["qpos"]].astype(np.float32))
             d.qvel.assign(state[:, s["qvel"]].astype(np.float32))
@@ -86,8 +84,9 @@ class WarpStepper:
                 d.mocap_pos.assign(np.ascontiguousarray(path_pos[:, j, None], np.float32))
                 d.mocap_quat.assign(np.ascontiguousarray(path_quat[:, j, None], np.float32))
                 mjw.step(self.model, d)
-            if int(d.nacon.numpy()[0]) > self.naconmax:
-                raise RuntimeError(f"warp stepper: {int(d.nacon.numpy()[0])} contacts over the "
+            contacts = int(d.nacon.numpy()[0])
+            if contacts > self.naconmax:
+                raise RuntimeError(f"warp stepper: {contacts} contacts over the "
                                    f"{self.naconmax} allocated: raise nconmax")
             out = np.empty_like(state)
             out[:, s["time"]] = d.time.numpy()[:, None]
