@@ -382,7 +382,7 @@ tasks:
     fn: tasks/report.py:report
     inputs: [frames, hoi_solve, stable_contacts, retarget_solve, ground_truth, truth, replay, rl_refine,
              arm_ik, arm_replay]
-    optional: [ground_truth, truth, replay]  # own videos: no truth, so no simulation
+    optional: [frames, ground_truth, truth, replay]  # own videos: no truth, so no simulation; captures: no video
     if_computed: [rl_refine, arm_ik, arm_replay]   # shown where computed (c2dex run rl / arm-eval), never run for a report
     params: [hand.mano_dir, report]
     export: {overlay.mp4: "results/{dataset}/report/{seq}_{variant}/overlay.mp4",

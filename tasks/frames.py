@@ -1,9 +1,12 @@
 """Decode the sequence's video (or ROS bag, or image folder) into frames + an index table,
-checked against the perception's frame count."""
+checked against the perception's frame count. A source with none of them (a motion capture
+without video, `--dataset hoi`) has no frames: the node is unavailable, and the report draws
+over a blank canvas."""
 
 import cv2
 import numpy as np
 
+from c2dex_flow.flow.errors import NotAvailable
 from c2dex_flow.io.rosbag import iter_bag_images
 from c2dex_flow.io.video import (
     decode_video,
@@ -17,6 +20,8 @@ from c2dex_flow.io.video import (
 def _decode(source):
     """(frames [(index, timestamp, image)], what was read): a video, a ROS bag or an image folder."""
     files = source.files
+    if not {"bag", "video", "frames"} & set(files):
+        raise NotAvailable(f"sequence '{source.seq}' has no video, ROS bag or image folder")
     if "bag" in files:  # sensor_msgs/Image or CompressedImage on `bag_topic` (or the only image topic)
         bag = files["bag"]
         images = iter_bag_images(bag, source.options.get("bag_topic"))

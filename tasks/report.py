@@ -5,7 +5,8 @@ summary. Thin: `c2dex_flow.report` draws and writes.
 The robot hand shown is the executed one (`rl_refine`, else `replay`) when a simulation ran,
 else the retargeted trajectory. Ground truth (with its `truth` artifact) and replay are optional
 inputs: an own video (no ground truth, hence no simulation) still gets its overlay, heat map,
-recording and penetration curves (against the estimated object). The refinement is read only
+recording and penetration curves (against the estimated object). A capture without video (no
+`frames`) gets the same report drawn over a blank canvas. The refinement is read only
 where it was trained (`if_computed:`, `c2dex run rl`): a report never trains it, and says "not
 computed" otherwise.
 """
@@ -69,11 +70,21 @@ def _stages(executed: dict, truth) -> dict[str, str]:
             else "not computed" for _, label in STAGES}
 
 
+BLANK = 48   # grey level of the canvas a capture without video is drawn on
+
+
 def _frames(art) -> list[str]:
     names = sorted(n for n in art.files() if n.startswith("frames/"))
     if not names:
         raise ValueError("the frames artifact has no frames/ images")
     return names
+
+
+def _images(frames_art, names: list[str], camera):
+    """The frames to draw over: the decoded video's, else a blank canvas of the camera's size."""
+    if frames_art is None:
+        return (np.full((camera.height, camera.width, 3), BLANK, np.uint8) for _ in names)
+    return (_read_frame(frames_art.file(n)) for n in names)
 
 
 def report(ctx):
@@ -87,8 +98,8 @@ def report(ctx):
     stages = _stages(executed, truth)
     missing = "; ".join(f"{label}: {state}" for label, state in stages.items() if state != "shown")
     frames_art = ctx.input("frames")
-    names = _frames(frames_art)
     T = solved.n_frames
+    names = _frames(frames_art) if frames_art is not None else [f"blank/{i:06d}" for i in range(T)]
     if len(names) != T:
         raise ValueError(f"{ctx.seq}: {len(names)} frames, the HOI track has {T}")
 
@@ -131,8 +142,7 @@ def report(ctx):
     cfg = ctx.params["report"]
     title = f"{ctx.seq} [{ctx.variant}]"
     videos = {"mp4v": ctx.out.path("overlay.mp4"), "VP80": ctx.out.path("overlay.webm")}  # webm: browsers
-    images = (_read_frame(frames_art.file(n)) for n in names)
-    n = write_overlay(videos, images, scene)
+    n = write_overlay(videos, _images(frames_art, names, solved.camera), scene)
     freq = contact_frequency(solved.object.mesh.vertices, scene.contacts_canonical(), scene.contact_frame, T,
                              cfg["contact_radius"])
     contact_heatmap(ctx.out.path("contacts.png"), solved.object.mesh.vertices, freq,
@@ -145,13 +155,14 @@ def report(ctx):
                      f"{title}: in the simulator" + (f" ({missing})" if missing else ""))
     arm = _arm_tracking(ctx, traj.fps, title)
     scene.arm_chain = _arm_chain(ctx)
-    write_recording(ctx.out.path("scene.rrd"), scene, curves,
-                    (frames_art.file(nm).read_bytes() for nm in names), RecordingConfig(images=cfg["images"]))
+    encoded = None if frames_art is None else (frames_art.file(nm).read_bytes() for nm in names)
+    write_recording(ctx.out.path("scene.rrd"), scene, curves, encoded,
+                    RecordingConfig(images=cfg["images"] and frames_art is not None))
     summary = {"seq": ctx.seq, "variant": ctx.variant, "frames": n, "robot": robot_view.label,
                "method": traj.method, "contact_targets": int(len(scene.contact_frame)),
                "contact_frames": int(len(np.unique(scene.contact_frame))),
                "max_contact_frequency": float(freq.max()) if len(freq) else 0.0,
-               "penetration_reference": curves.reference,
+               "penetration_reference": curves.reference, "video": frames_art is not None,
                **{f"{k}.{stage}": v for stage, row in metrics.items() for k, v in row.items()},
                **{k: v for k, v in curves.summary().items() if k.startswith("pen_max_m")},
                **physics.summary(), **grasp,

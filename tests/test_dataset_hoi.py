@@ -138,13 +138,19 @@ def synth_capture(tmp_path_factory):
     return tmp, track, kp
 
 
-@pytest.mark.slow  # ~1-2 min: the anny fit, contacts, stable contacts and a short HOI solve
-def test_the_hoi_stage_runs_on_a_capture(synth_capture):
-    tmp, truth, kp = synth_capture
+def _capture_project(tmp):
+    """The real pipeline on the generated capture folder (a short anny fit)."""
     project = c2dex_project(tmp / "project", tmp / "hoi", dataset="hoi", adapter="hoi")
     pipeline = yaml.safe_load((project.root / "pipeline.yaml").read_text())
     pipeline["datasets"]["hoi"]["fit_iterations"] = 150
     (project.root / "pipeline.yaml").write_text(yaml.safe_dump(pipeline, sort_keys=False))
+    return project
+
+
+@pytest.mark.slow  # ~1-2 min: the anny fit, contacts, stable contacts and a short HOI solve
+def test_the_hoi_stage_runs_on_a_capture(synth_capture):
+    tmp, truth, kp = synth_capture
+    project = _capture_project(tmp)
     run = project.c2dex("run", "hoi", "--dataset", "hoi", "--variant", "full", "-j", "1",
                         "--set", "hoi.iterations=30", timeout=900)
     assert " 0 failed, 0 skipped" in run.stdout, run.stdout
@@ -164,6 +170,33 @@ def test_the_hoi_stage_runs_on_a_capture(synth_capture):
     assert np.median(err) < 15.0, np.median(err)
     (stable,) = (project.root / "cache/objects/stable_contacts").glob("*/*/manifest.json")
     assert json.loads(stable.read_text()) is not None
+
+
+@pytest.mark.slow  # ~2-3 min: the fit (cached after the test above), retargeting, the replay
+def test_a_capture_without_video_gets_its_report(synth_capture):
+    """No video: `frames` is unavailable, and the report draws the scene over a blank canvas."""
+    import cv2
+
+    tmp, truth, _ = synth_capture
+    project = _capture_project(tmp)
+    short = ["--set", "hoi.iterations=30", "--set", "retarget.solve.iterations=30",
+             "--set", "retarget.init.iterations=20", "--set", "retarget.init.coarse_iterations=20"]
+    run = project.c2dex("report", "--dataset", "hoi", "--seq", "seq_0000", "-j", "1", *short, timeout=900)
+    assert " 0 failed, 0 skipped" in run.stdout and "unavailable (frames" in run.stdout, run.stdout
+    folder = project.root / "results/hoi/report/seq_0000_full"
+    summary = json.loads((folder / "summary.json").read_text())
+    assert summary["video"] is False and summary["frames"] == truth.n_frames
+    assert summary["stage.replay"] == "shown" and "lifted.replay" in summary   # the capture is its truth
+    video = cv2.VideoCapture(str(folder / "overlay.mp4"))
+    images = []
+    while (frame := video.read())[0]:
+        images.append(frame[1])
+    video.release()
+    assert len(images) == truth.n_frames
+    first = images[0].astype(int)
+    background = np.median(first.reshape(-1, 3), axis=0)
+    assert np.all(np.abs(background - 48) <= 8)   # the blank canvas (through mp4v's YUV)
+    assert (np.abs(first - background).max(axis=2) > 30).mean() > 0.01  # the scene drawn over it
 
 
 def test_caption_names_the_adapter(tmp_path):

@@ -58,6 +58,32 @@ def test_nearly_coincident_vertices_are_merged():
     assert fixed.is_watertight and len(fixed.vertices) == 8
 
 
+def test_a_fin_of_reversed_twin_faces_is_cancelled():
+    """Decimated scans (TACO's GeneOH meshes) carry a face and its reversed twin on an edge.
+
+    Kept once, as trimesh's unique_faces would, the twin leaves three faces on its edges.
+    """
+    box = box_mesh((0.06, 0.08, 0.10))
+    a, b = box.faces[0][:2]
+    vertices = np.vstack([box.vertices, box.vertices[[a, b]].mean(axis=0) + [0.0, 0.0, 0.2]])
+    tip = len(vertices) - 1
+    # each winding twice (the 3rd a rotation of the 1st): the windings still cancel
+    fin = [[a, b, tip], [tip, b, a], [b, tip, a], [a, tip, b]]
+    broken = trimesh.Trimesh(vertices, np.vstack([box.faces, fin]), process=False)
+    assert not broken.is_watertight
+    fixed, report = repair_mesh(broken, "fin.obj")
+    assert fixed.is_watertight and report.removed_faces == 4 and report.holes_filled == 0
+    assert len(fixed.vertices) == 8
+    assert fixed.volume == pytest.approx(0.06 * 0.08 * 0.10, rel=1e-9)
+
+
+def test_repeated_faces_of_one_winding_keep_one():
+    box = box_mesh()
+    doubled = trimesh.Trimesh(box.vertices, np.vstack([box.faces, box.faces[:4]]), process=False)
+    fixed, report = repair_mesh(doubled, "doubled")
+    assert fixed.is_watertight and report.removed_faces == 4 and len(fixed.faces) == 12
+
+
 def test_inverted_mesh_is_turned_outward():
     box = box_mesh()
     box.invert()

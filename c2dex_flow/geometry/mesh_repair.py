@@ -1,7 +1,8 @@
 """Make a triangle mesh a closed, consistently wound solid with outward normals, or say why not.
 
 Steps, each only when needed: merge duplicate vertices (exactly, then within a small tolerance),
-drop degenerate and duplicate faces, make the winding consistent, close boundary loops with a
+drop degenerate and duplicate faces (a face and its reversed twin, a zero-thickness fin that
+decimation leaves behind and that makes its edges non-manifold, cancel), make the winding consistent, close boundary loops with a
 fan around the loop centroid, orient every body outward, and union overlapping bodies with
 manifold3d. A mesh that is still open, non-manifold or encloses no volume raises a one-line
 ``ValueError`` naming the mesh.
@@ -167,8 +168,34 @@ def _count_open_edges(faces: np.ndarray) -> int:
 
 def _drop_bad_faces(mesh: trimesh.Trimesh) -> None:
     mesh.update_faces(mesh.nondegenerate_faces())
-    mesh.update_faces(mesh.unique_faces())
+    mesh.update_faces(unique_oriented_faces(np.asarray(mesh.faces, dtype=np.int64)))
     mesh.remove_unreferenced_vertices()
+
+
+def unique_oriented_faces(faces: np.ndarray) -> np.ndarray:
+    """Mask of the faces to keep: one per vertex triple, none where the windings cancel.
+
+    Faces on the same three vertices are grouped. Each counts +1 or -1 by its winding; a group
+    whose windings cancel (a face and its reversed twin: a zero-volume fin) is dropped whole,
+    otherwise its first face of the surviving winding is kept. trimesh's ``unique_faces`` keeps
+    one of the twins, which leaves its edges shared by three faces.
+    """
+    if len(faces) == 0:
+        return np.zeros(0, dtype=bool)
+    order = np.argsort(faces, axis=1)
+    # the winding's sign: +1 for an even rotation of the sorted triple, -1 for an odd one
+    even = np.array([[0, 1, 2], [1, 2, 0], [2, 0, 1]])
+    sign = np.where((order[:, None, :] == even[None]).all(axis=2).any(axis=1), 1, -1)
+    _, group = np.unique(np.sort(faces, axis=1), axis=0, return_inverse=True)
+    group = group.reshape(-1)
+    net = np.zeros(group.max() + 1, dtype=np.int64)
+    np.add.at(net, group, sign)
+    keep = np.zeros(len(faces), dtype=bool)
+    taken = np.zeros(len(net), dtype=bool)
+    for index in np.flatnonzero(sign == np.sign(net[group])):
+        if not taken[group[index]]:
+            keep[index] = taken[group[index]] = True
+    return keep
 
 
 def _check_closed(mesh: trimesh.Trimesh, name: str, open_edges: int) -> None:
