@@ -224,6 +224,17 @@ tasks:
     inputs: [perception, hoi_solve, stable_contacts]
     params: [hand.mano_dir]
     export: {hoi.png: "results/{dataset}/figures/{seq}_{variant}_hoi.png"}
+  contact_cause_eval:      # issue 23: where wrong contact observations come from (docs/metrics.md)
+    fn: tasks/hoi.py:contact_cause_eval
+    inputs: [perception, ground_truth, truth]
+    params: [hand.mano_dir, contacts.hit, contacts.gamma_n, contacts.max_distance, contacts.dbscan_eps,
+             contacts.min_samples, segments]
+  contact_causes:
+    fn: tasks/hoi.py:contact_causes_table
+    scope: report
+    inputs: [contact_cause_eval]
+    export: {contact_causes.csv: "results/{dataset}/contact_causes.csv",
+             contact_causes.md: "results/{dataset}/contact_causes.md"}
   hoi_metrics:
     fn: tasks/hoi.py:hoi_metrics
     scope: report
@@ -402,6 +413,7 @@ targets:
   hoi: [hoi_solve]
   sim-assets: [object_convex, gt_convex]
   hoi-metrics: [hoi_metrics]
+  contact-causes: [contact_causes]
   figures: [hoi_figure]
   sim-replay: [replay]
   rl: [rl_refine]

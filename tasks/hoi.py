@@ -12,6 +12,7 @@ from c2dex_flow.contacts.stable import frame_targets, framewise_targets, stable_
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.hand import load_track_hand
 from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
+from c2dex_flow.hoi.contact_causes import SWAPS, ChainConfig, contact_causes
 from c2dex_flow.hoi.evaluate import EvalConfig, score_contacts, score_hand, score_truth
 from c2dex_flow.hoi.solve import HOISolveConfig, solve_hoi
 from c2dex_flow.io.hoi import read_held_labels, read_hoi, write_hoi
@@ -200,3 +201,58 @@ def hoi_metrics(ctx):
     order = {"truth": 0, "init": 1, "solved": 2}
     rows.sort(key=lambda r: (r[0], r[1], order.get(r[2], 3)))
     ctx.out.write_csv("hoi_metrics.csv", ["seq", "variant", "stage", *METRIC_COLUMNS], rows)
+
+
+# -- where the wrong contact observations come from (issue 23) ---------------------------------
+
+def _chain_config(ctx) -> ChainConfig:
+    seg = ctx.params["segments"]
+    return ChainConfig(gamma_n=ctx.params["contacts.gamma_n"], max_distance=ctx.params["contacts.max_distance"],
+                       hit=ctx.params["contacts.hit"], dbscan_eps=ctx.params["contacts.dbscan_eps"],
+                       min_samples=ctx.params["contacts.min_samples"], eps_theta=seg["eps_theta"],
+                       eps_trans=seg["eps_trans"], eps_rot=seg["eps_rot"], smooth=seg["smooth"])
+
+
+def contact_cause_eval(ctx):
+    """The contact chain re-run with one input swapped for the truth at a time, scored against
+    the true contacts, and the estimate's wrong observations binned (c2dex_flow/hoi/contact_causes.py)."""
+    estimate = read_hoi(ctx.input("perception"))
+    gt_art = ctx.input("ground_truth")
+    truth = read_truth(ctx.input("truth"), gt_art)
+    rows, bins = contact_causes(_hand_model(ctx, estimate), estimate, read_hoi(gt_art), truth, _chain_config(ctx))
+    ctx.out.info.update({"estimate_target_precision": rows["estimate"]["target_precision"], **bins})
+    columns = _rows(rows)
+    columns.update({k: np.full(len(rows), v) for k, v in bins.items()})
+    return {"table": columns}
+
+
+CAUSE_COLUMNS = ["obs_precision", "obs_recall", "target_precision", "target_recall", "target_err_mm",
+                 "wrong_removed", "observations", "n_stable_contacts", "segments"]
+
+
+def contact_causes_table(ctx):
+    """Per swap, the means over the sequences (and each sequence's row): results/<dataset>/contact_causes.*"""
+    per_seq = {label.split("/", 1)[1]: art.table() for label, art in sorted(ctx.input("contact_cause_eval").items())}
+    if not per_seq:
+        raise ValueError("contact_causes: no sequence has a contact_cause_eval")
+    rows = []
+    for seq, t in per_seq.items():
+        for i, swap in enumerate(t["stage"]):
+            rows.append([seq, swap] + [float(t[k][i]) for k in CAUSE_COLUMNS])
+    ctx.out.write_csv("contact_causes.csv", ["seq", "swap", *CAUSE_COLUMNS], rows)
+    bin_keys = [k for k in next(iter(per_seq.values())) if k.startswith("wrong_") and k != "wrong_removed"]
+    lines = [f"Contact observations and targets against the truth, one input swapped for the truth at a "
+             f"time; means over {len(per_seq)} sequences of `{ctx.dataset}` (NaN-free sequences per cell).",
+             "", "| swap | " + " | ".join(CAUSE_COLUMNS) + " |", "|---|" + "---:|" * len(CAUSE_COLUMNS)]
+    for swap in SWAPS:
+        cells = []
+        for k in CAUSE_COLUMNS:
+            values = [float(t[k][list(t["stage"]).index(swap)]) for t in per_seq.values()]
+            cells.append(f"{np.nanmean(values):.3f}" if np.isfinite(values).any() else "–")
+        lines.append(f"| {swap} | " + " | ".join(cells) + " |")
+    lines += ["", "The estimate's wrong observations by the true vertex's distance from the true surface "
+              "(shares; means over sequences):", "", "| " + " | ".join(bin_keys) + " |",
+              "|" + "---:|" * len(bin_keys)]
+    lines.append("| " + " | ".join(f"{np.nanmean([float(t[k][0]) for t in per_seq.values()]):.3f}"
+                                   for k in bin_keys) + " |")
+    (ctx.out.path("contact_causes.md")).write_text("\n".join(lines) + "\n")
