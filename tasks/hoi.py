@@ -207,7 +207,8 @@ def hoi_metrics(ctx):
 
 def _chain_config(ctx) -> ChainConfig:
     seg = ctx.params["segments"]
-    return ChainConfig(gamma_n=ctx.params["contacts.gamma_n"], max_distance=ctx.params["contacts.max_distance"],
+    return ChainConfig(gamma_n=ctx.params["contacts.gamma_n"],
+                       max_distance=ctx.params["contacts.max_distance"],
                        hit=ctx.params["contacts.hit"], dbscan_eps=ctx.params["contacts.dbscan_eps"],
                        min_samples=ctx.params["contacts.min_samples"], eps_theta=seg["eps_theta"],
                        eps_trans=seg["eps_trans"], eps_rot=seg["eps_rot"], smooth=seg["smooth"])
@@ -219,7 +220,8 @@ def contact_cause_eval(ctx):
     estimate = read_hoi(ctx.input("perception"))
     gt_art = ctx.input("ground_truth")
     truth = read_truth(ctx.input("truth"), gt_art)
-    rows, bins = contact_causes(_hand_model(ctx, estimate), estimate, read_hoi(gt_art), truth, _chain_config(ctx))
+    rows, bins = contact_causes(_hand_model(ctx, estimate), estimate, read_hoi(gt_art), truth,
+                                _chain_config(ctx))
     ctx.out.info.update({"estimate_target_precision": rows["estimate"]["target_precision"], **bins})
     columns = _rows(rows)
     columns.update({k: np.full(len(rows), v) for k, v in bins.items()})
@@ -232,7 +234,8 @@ CAUSE_COLUMNS = ["obs_precision", "obs_recall", "target_precision", "target_reca
 
 def contact_causes_table(ctx):
     """Per swap, the means over the sequences (and each sequence's row): results/<dataset>/contact_causes.*"""
-    per_seq = {label.split("/", 1)[1]: art.table() for label, art in sorted(ctx.input("contact_cause_eval").items())}
+    evals = sorted(ctx.input("contact_cause_eval").items())
+    per_seq = {label.split("/", 1)[1]: art.table() for label, art in evals}
     if not per_seq:
         raise ValueError("contact_causes: no sequence has a contact_cause_eval")
     rows = []

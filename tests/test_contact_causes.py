@@ -33,7 +33,8 @@ def sequence(tmp_path_factory):
     root = synth_folder(tmp_path_factory, "causes", SynthConfig(n=1, seed=5, min_frames=40, max_frames=40,
                                                                 objects=("005_tomato_soup_can",)))
     seq = list_sequences(root)[0]
-    spec = importlib.util.spec_from_file_location("synthetic", Path(__file__).parents[1] / "datasets/synthetic.py")
+    adapter_file = Path(__file__).parents[1] / "datasets/synthetic.py"
+    spec = importlib.util.spec_from_file_location("synthetic", adapter_file)
     adapter = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(adapter)
 
@@ -58,7 +59,7 @@ def test_depth_correction_moves_the_wrist_along_its_ray_to_the_true_distance(seq
     np.testing.assert_allclose(ray(fixed.wrist), ray(est.wrist), atol=1e-9)   # same image position
     offset = fixed.vertices - est.vertices                                      # a rigid shift per frame
     np.testing.assert_allclose(offset, np.broadcast_to(offset[:, :1], offset.shape), atol=1e-9)
-    assert np.abs(offset).max() > 1e-3                                          # the estimate had a depth error
+    assert np.abs(offset).max() > 1e-3                     # the estimate had a depth error
 
 
 def test_swaps_score_against_the_truth_and_the_truth_removes_wrong_observations(sequence):

@@ -2,10 +2,10 @@
 
 Steps, each only when needed: merge duplicate vertices (exactly, then within a small tolerance),
 drop degenerate and duplicate faces (a face and its reversed twin, a zero-thickness fin that
-decimation leaves behind and that makes its edges non-manifold, cancel), make the winding consistent, close boundary loops with a
-fan around the loop centroid, orient every body outward, and union overlapping bodies with
-manifold3d. A mesh that is still open, non-manifold or encloses no volume raises a one-line
-``ValueError`` naming the mesh.
+decimation leaves behind and that makes its edges non-manifold, cancel), make the winding
+consistent, close boundary loops with a fan around the loop centroid, orient every body
+outward, and union overlapping bodies with manifold3d. A mesh that is still open,
+non-manifold or encloses no volume raises a one-line ``ValueError`` naming the mesh.
 """
 
 from __future__ import annotations

@@ -34,7 +34,7 @@ from c2dex_flow.io.truth import Truth, object_sdf
 from c2dex_flow.metrics.contact import CONTACT_THRESHOLD, pair_mask
 
 SWAPS = ("estimate", "true_depth", "true_object", "true_hand", "true_segments", "truth")
-BINS_MM = (1000.0 * CONTACT_THRESHOLD, 10.0, 30.0)   # edges of the true vertex's distance from the true surface
+BINS_MM = (1000.0 * CONTACT_THRESHOLD, 10.0, 30.0)   # mm: the true vertex's distance from the true surface
 
 
 @dataclass(frozen=True)
@@ -85,7 +85,8 @@ def depth_corrected(est: PosedHand, true: PosedHand, centres: np.ndarray) -> Pos
     shape, articulation and image position (of the wrist) kept."""
     ray = est.wrist - centres
     dist = np.linalg.norm(ray, axis=1, keepdims=True)
-    shift = ray / np.maximum(dist, 1e-12) * (np.linalg.norm(true.wrist - centres, axis=1, keepdims=True) - dist)
+    true_dist = np.linalg.norm(true.wrist - centres, axis=1, keepdims=True)
+    shift = ray / np.maximum(dist, 1e-12) * (true_dist - dist)
     return replace(est, vertices=est.vertices + shift[:, None], wrist=est.wrist + shift)
 
 
@@ -120,7 +121,8 @@ def wrong_observation_bins(frame: np.ndarray, vertex: np.ndarray, truth: Truth) 
 
 def _bin_names() -> list[str]:
     edges = [f"{e:g}" for e in BINS_MM]
-    return [f"wrong_{lo}_{hi}mm" for lo, hi in zip(edges[:-1], edges[1:], strict=True)] + [f"wrong_over_{edges[-1]}mm"]
+    inner = [f"wrong_{lo}_{hi}mm" for lo, hi in zip(edges[:-1], edges[1:], strict=True)]
+    return [*inner, f"wrong_over_{edges[-1]}mm"]
 
 
 def _row(obs: ContactObservations, segs, object_poses, truth: Truth, cfg: ChainConfig,
