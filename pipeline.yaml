@@ -53,6 +53,7 @@ params:
     fill_unstable: false   # true: frames no stable contact covers keep their observed targets (our option)
     dbscan_eps: 0.02       # m: DBSCAN neighbourhood in the canonical object frame
     min_samples: 5         # DBSCAN core-point size
+    min_support: 0.0       # our option: a stable contact's cluster holds at least this share of its segment's frames (0: off)
   objects:
     convex: {threshold: 0.05, max_convex_hull: 16, seed: 0}   # CoACD, for MuJoCo collisions
   segments:
@@ -202,7 +203,8 @@ tasks:
   stable_contacts:
     fn: tasks/hoi.py:stable
     inputs: [perception, contact_obs, segments]
-    params: [contacts.stabilize, contacts.fill_unstable, contacts.dbscan_eps, contacts.min_samples]
+    params: [contacts.stabilize, contacts.fill_unstable, contacts.dbscan_eps, contacts.min_samples,
+             contacts.min_support]
   hoi_solve:
     fn: tasks/hoi.py:hoi_solve
     inputs: [perception, stable_contacts]
@@ -228,7 +230,7 @@ tasks:
     fn: tasks/hoi.py:contact_cause_eval
     inputs: [perception, ground_truth, truth]
     params: [hand.mano_dir, contacts.hit, contacts.gamma_n, contacts.max_distance, contacts.dbscan_eps,
-             contacts.min_samples, segments]
+             contacts.min_samples, contacts.min_support, segments]
   contact_causes:
     fn: tasks/hoi.py:contact_causes_table
     scope: report
@@ -284,7 +286,8 @@ tasks:
   gt_stable_contacts:
     fn: tasks/hoi.py:gt_stable
     inputs: [ground_truth, gt_contact_obs, gt_segments]
-    params: [contacts.stabilize, contacts.fill_unstable, contacts.dbscan_eps, contacts.min_samples]
+    params: [contacts.stabilize, contacts.fill_unstable, contacts.dbscan_eps, contacts.min_samples,
+             contacts.min_support]
   gt_retarget_init:
     fn: tasks/retarget.py:gt_retarget_init
     inputs: [ground_truth]
@@ -430,7 +433,7 @@ targets:
 checks:
   frames: {image_format: {choices: [jpg, png]}, jpeg_quality: {min: 0, max: 100}}
   contacts: {hit: {choices: [first, nearest]}, max_distance: {above: 0}, dbscan_eps: {above: 0},
-             min_samples: {min: 1}}
+             min_samples: {min: 1}, min_support: {min: 0, max: 1}}
   eval: {sd_frames: {min: 1}, cd_frames: {min: 1}}
   segments: {eps_theta: {above: 0}, eps_trans: {above: 0}, eps_rot: {above: 0}, smooth: {min: 0}}
   hoi: {iterations: {min: 0}, lr: {above: 0}, near_band: {above: 0}, refresh_every: {min: 1}, log_every: {min: 1},

@@ -87,7 +87,8 @@ def _stable_of(ctx, track_input: str, obs_input: str, segments_input: str) -> No
     obs = ContactObservations.from_columns(ctx.input(obs_input).table())
     segs = _segments(ctx.input(segments_input))
     if ctx.params["contacts.stabilize"]:
-        st = stable_contacts(obs, segs, ctx.params["contacts.dbscan_eps"], ctx.params["contacts.min_samples"])
+        st = stable_contacts(obs, segs, ctx.params["contacts.dbscan_eps"], ctx.params["contacts.min_samples"],
+                             ctx.params["contacts.min_support"])
         frame, vertex, target = frame_targets(st, segs, track.object.poses)
         if ctx.params["contacts.fill_unstable"]:  # frames no stable segment covers: observed targets
             f2, v2, x2 = framewise_targets(obs, track.object.poses)
@@ -210,7 +211,8 @@ def _chain_config(ctx) -> ChainConfig:
     return ChainConfig(gamma_n=ctx.params["contacts.gamma_n"],
                        max_distance=ctx.params["contacts.max_distance"],
                        hit=ctx.params["contacts.hit"], dbscan_eps=ctx.params["contacts.dbscan_eps"],
-                       min_samples=ctx.params["contacts.min_samples"], eps_theta=seg["eps_theta"],
+                       min_samples=ctx.params["contacts.min_samples"],
+                       min_support=ctx.params["contacts.min_support"], eps_theta=seg["eps_theta"],
                        eps_trans=seg["eps_trans"], eps_rot=seg["eps_rot"], smooth=seg["smooth"])
 
 

@@ -123,3 +123,18 @@ def test_bad_segments_and_parameters_are_refused():
         stable_contacts(obs, [(0, 3)], eps=0.0)
     cols = stable_contacts(obs, [(0, 3)], eps=0.01, min_samples=3).columns()
     assert StableContacts.from_columns(cols).support.tolist() == [3]
+
+
+def test_min_support_drops_a_contact_seen_in_too_few_of_its_segment_frames():
+    rng = np.random.default_rng(3)
+    brief = rng.normal(scale=0.001, size=(6, 3))              # vertex 1: 6 of the segment's 20 frames
+    steady = 0.03 + rng.normal(scale=0.001, size=(16, 3))     # vertex 2: 16 of 20
+    obs = _obs(np.r_[np.arange(6), np.arange(16)], np.r_[np.full(6, 1), np.full(16, 2)],
+               np.vstack([brief, steady]))
+    segments = [(0, 20)]
+    assert set(stable_contacts(obs, segments, 0.01, 5).vertex) == {1, 2}          # off by default
+    assert set(stable_contacts(obs, segments, 0.01, 5, min_support=0.3).vertex) == {1, 2}
+    assert set(stable_contacts(obs, segments, 0.01, 5, min_support=0.5).vertex) == {2}
+    assert len(stable_contacts(obs, segments, 0.01, 5, min_support=0.9)) == 0
+    with pytest.raises(ValueError, match="min_support"):
+        stable_contacts(obs, segments, 0.01, 5, min_support=1.5)

@@ -5,6 +5,11 @@ observations; the largest cluster wins (ties: the one DBSCAN labelled first) and
 the member with the least summed distance to the others, is the vertex's stable contact in
 that segment. All noise → no stable contact. Through the object pose of each frame of the
 segment the medoid becomes that frame's target x^stab_{t,i}.
+
+**Our option** (`min_support`, off by default): a stable contact also needs its cluster to hold
+at least that fraction of the segment's frames. A vertex seen touching in a few frames of a long
+segment is otherwise a target in all of them; fed the truth on v3 dev, 0.4 raises target
+precision from 0.29 to 0.39 (docs/tuning.md).
 """
 
 from __future__ import annotations
@@ -92,14 +97,18 @@ def stable_contacts(
     segments: list[tuple[int, int]],
     eps: float = EPS,
     min_samples: int = MIN_SAMPLES,
+    min_support: float = 0.0,
 ) -> StableContacts:
-    """Stable contacts of every (segment, vertex) whose observations form a DBSCAN cluster.
+    """Stable contacts of every (segment, vertex) whose observations form a DBSCAN cluster
+    (holding at least `min_support` of the segment's frames; module docstring).
 
     Observations in frames outside every segment are ignored. Rows are sorted by segment,
     then vertex.
     """
     if eps <= 0 or min_samples < 1:
         raise ValueError(f"need eps > 0 and min_samples >= 1, got eps={eps}, min_samples={min_samples}")
+    if not 0.0 <= min_support <= 1.0:
+        raise ValueError(f"min_support is a fraction of a segment's frames in [0, 1], got {min_support}")
     if not len(obs) or not segments:
         return StableContacts.empty()
     n_frames = max(max(b for _, b in segments), int(obs.frame.max()) + 1)
@@ -117,7 +126,8 @@ def stable_contacts(
             continue
         group = order[a:b]
         found = dominant_medoid(obs.point_canonical[group], eps, min_samples)
-        if found is not None:
+        start, end = segments[key_seg[a]]
+        if found is not None and found[1] >= min_support * (end - start):
             i, size, spread = found
             rows.append((key_seg[a], key_vert[a], group[i], size, spread))
     if not rows:

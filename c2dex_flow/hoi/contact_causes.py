@@ -46,6 +46,7 @@ class ChainConfig:
     hit: str = "nearest"
     dbscan_eps: float = 0.02
     min_samples: int = 5
+    min_support: float = 0.0
     eps_theta: float = 0.2
     eps_trans: float = 0.004
     eps_rot: float = 0.06
@@ -127,7 +128,7 @@ def _bin_names() -> list[str]:
 
 def _row(obs: ContactObservations, segs, object_poses, truth: Truth, cfg: ChainConfig,
          wrong_estimate: np.ndarray) -> dict[str, float]:
-    st = stable_contacts(obs, segs, cfg.dbscan_eps, cfg.min_samples)
+    st = stable_contacts(obs, segs, cfg.dbscan_eps, cfg.min_samples, cfg.min_support)
     frame, vertex, target = frame_targets(st, segs, object_poses)
     row = score_contacts((frame, vertex, target), len(st), (obs.frame, obs.vertex), truth)
     observed = pair_mask(obs.frame, obs.vertex, truth.contact.shape)
