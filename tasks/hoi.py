@@ -17,6 +17,7 @@ from c2dex_flow.hoi.evaluate import EvalConfig, score_contacts, score_hand, scor
 from c2dex_flow.hoi.solve import HOISolveConfig, solve_hoi
 from c2dex_flow.io.hoi import read_held_labels, read_hoi, write_hoi
 from c2dex_flow.io.truth import Truth, read_truth, write_truth
+from c2dex_flow.report.tables import markdown_table, method_means
 from c2dex_flow.sim.displacement import SDConfig
 
 
@@ -235,29 +236,25 @@ CAUSE_COLUMNS = ["obs_precision", "obs_recall", "target_precision", "target_reca
 
 
 def contact_causes_table(ctx):
-    """Per swap, the means over the sequences (and each sequence's row): results/<dataset>/contact_causes.*"""
+    """Per swap, the NaN-free means over the sequences (and each sequence's row):
+    results/<dataset>/contact_causes.{csv,md}."""
     evals = sorted(ctx.input("contact_cause_eval").items())
     per_seq = {label.split("/", 1)[1]: art.table() for label, art in evals}
     if not per_seq:
         raise ValueError("contact_causes: no sequence has a contact_cause_eval")
-    rows = []
+    rows, by_swap = [], {swap: [] for swap in SWAPS}
     for seq, t in per_seq.items():
         for i, swap in enumerate(t["stage"]):
             rows.append([seq, swap] + [float(t[k][i]) for k in CAUSE_COLUMNS])
+            by_swap[swap].append({k: float(t[k][i]) for k in t if k != "stage"})
     ctx.out.write_csv("contact_causes.csv", ["seq", "swap", *CAUSE_COLUMNS], rows)
-    bin_keys = [k for k in next(iter(per_seq.values())) if k.startswith("wrong_") and k != "wrong_removed"]
-    lines = [f"Contact observations and targets against the truth, one input swapped for the truth at a "
-             f"time; means over {len(per_seq)} sequences of `{ctx.dataset}` (NaN-free sequences per cell).",
-             "", "| swap | " + " | ".join(CAUSE_COLUMNS) + " |", "|---|" + "---:|" * len(CAUSE_COLUMNS)]
-    for swap in SWAPS:
-        cells = []
-        for k in CAUSE_COLUMNS:
-            values = [float(t[k][list(t["stage"]).index(swap)]) for t in per_seq.values()]
-            cells.append(f"{np.nanmean(values):.3f}" if np.isfinite(values).any() else "–")
-        lines.append(f"| {swap} | " + " | ".join(cells) + " |")
-    lines += ["", "The estimate's wrong observations by the true vertex's distance from the true surface "
-              "(shares; means over sequences):", "", "| " + " | ".join(bin_keys) + " |",
-              "|" + "---:|" * len(bin_keys)]
-    lines.append("| " + " | ".join(f"{np.nanmean([float(t[k][0]) for t in per_seq.values()]):.3f}"
-                                   for k in bin_keys) + " |")
-    (ctx.out.path("contact_causes.md")).write_text("\n".join(lines) + "\n")
+    bin_keys = [k for k in by_swap["estimate"][0] if k.startswith("wrong_") and k != "wrong_removed"]
+    n = len(per_seq)
+    text = markdown_table(["swap", "n", *CAUSE_COLUMNS], method_means(by_swap, CAUSE_COLUMNS, SWAPS),
+                          f"Contact observations and targets against the truth, one input swapped for the "
+                          f"truth at a time; NaN-free means over {n} sequences of `{ctx.dataset}`.", digits=3)
+    bins = method_means({"estimate": by_swap["estimate"]}, bin_keys)
+    text += "\n" + markdown_table(["", "n", *bin_keys], bins,
+                                  "The estimate's wrong observations by the true vertex's distance from "
+                                  "the true surface (shares; means over sequences).", digits=3)
+    ctx.out.path("contact_causes.md").write_text(text)
