@@ -35,6 +35,7 @@ datasets:
     adapter: hoi                   # docs/own-data.md; `c2dex convert` writes them from GRAB, ARCTIC, TACO
     root: data/hoi                 # --set datasets.hoi.root=PATH for another folder
     # mano_dir: data/mano          # use MANO parameters as given (else the anny hand is fitted)
+    # virtual_camera: follow       # no meta.json camera: follow the object (default fixed; docs/own-data.md)
 
 params:
   frames:

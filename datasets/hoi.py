@@ -12,6 +12,9 @@ Options:
                  holds only keypoints or vertices, the open anny hand is fitted (backend "anny")
   gravity        optional [x, y, z] in the capture's world frame, overriding meta.json's
   fit_iterations optional: Adam iterations of the anny fit (default: hand/fit.py)
+  virtual_camera optional: fixed (default) | follow: where there is no meta.json camera, the
+                 virtual one looks at the object's mean position from one place, or follows
+                 the object (c2dex_flow/io/capture_track.py; an object carried far stays in view)
   upstream_root  optional: <upstream_root>/<seq>/{dynhamr/, sam3d/, ob_in_cam/ or poses.json}, your
                  Dyn-HaMR, SAM 3D and tracker runs on the sequence's video.mp4. Without it the
                  perception is the capture itself (the HOI is known; the method starts from it)
@@ -31,7 +34,7 @@ from pathlib import Path
 
 ADAPTER = "hoi"
 OPTIONS = {"root": "path", "limit": "count", "mano_dir": "path", "gravity": "any",
-           "fit_iterations": "count", "upstream_root": "path"}
+           "fit_iterations": "count", "upstream_root": "path", "virtual_camera": "str"}
 log = logging.getLogger("c2dex_datasets.hoi")
 
 
@@ -93,8 +96,20 @@ def _mano_file(options, side: str) -> Path | None:
     return None if option_path(options, "mano_dir") is None else mano_model(options, ADAPTER, side)
 
 
+def _virtual(options) -> str:
+    from c2dex_flow.flow.errors import PipelineError
+    from c2dex_flow.io.capture_track import VIRTUAL_MODES
+
+    mode = options.get("virtual_camera", "fixed")
+    if mode not in VIRTUAL_MODES:
+        raise PipelineError(f"dataset adapter '{ADAPTER}': option virtual_camera must be one of "
+                            f"{', '.join(VIRTUAL_MODES)}, got {mode!r}")
+    return mode
+
+
 @lru_cache(maxsize=2)
-def _track(folder: str, mano: str | None, gravity: tuple | None, iterations: int | None, stamp: tuple):
+def _track(folder: str, mano: str | None, gravity: tuple | None, iterations: int | None, stamp: tuple,
+           virtual: str = "fixed"):
     """(HOITrack, fit summary or None) of a folder (cached per process while its files are unchanged)."""
     import numpy as np
 
@@ -115,7 +130,7 @@ def _track(folder: str, mano: str | None, gravity: tuple | None, iterations: int
             iterations=iterations, shape_iterations=min(KeypointFitConfig.shape_iterations, iterations // 5))
         hand = fitted_hand(capture, Path(folder) / HAND, config)
     g = None if gravity is None else np.asarray(gravity, np.float64)
-    return capture_track(capture, hand, g), hand.fit
+    return capture_track(capture, hand, g, virtual), hand.fit
 
 
 def _load(source):
@@ -124,7 +139,7 @@ def _load(source):
     mano = _mano_file(source.options, _side(source))
     g = _gravity(source.options)
     return _track(str(folder), None if mano is None else str(mano), None if g is None else tuple(g),
-                  source.options.get("fit_iterations"), stamp)
+                  source.options.get("fit_iterations"), stamp, _virtual(source.options))
 
 
 def _side(source) -> str:

@@ -90,6 +90,31 @@ def test_ground_truth_from_keypoints(tmp_path):
     np.testing.assert_allclose(over.gravity, [0.0, np.cos(np.pi / 6), 0.5], atol=1e-9)
 
 
+def test_the_following_virtual_camera_keeps_a_far_carried_object_in_view(tmp_path):
+    adapter = load_adapter("hoi")
+    far = capture(40)
+    far.object_poses[:, 0, 3] += np.linspace(0.0, 0.6, 40)   # carried 60 cm sideways (the hand stays)
+    write_capture(tmp_path / "far", far)
+    base = {"root": str(tmp_path), "fit_iterations": 1}
+
+    def image_offsets(options):
+        track = adapter.load_ground_truth(source_view(adapter, "far", options))[0]
+        E = np.asarray(track.camera.world_to_cam)
+        x = np.einsum("tij,tj->ti", E, np.c_[track.object.poses[:, :3, 3], np.ones(40)])[:, :3]
+        return track, x[:, :2] / x[:, 2:], x[:, 2]
+
+    fixed, off_fixed, _ = image_offsets(base)
+    follow, off_follow, depth = image_offsets({**base, "virtual_camera": "follow"})
+    np.testing.assert_allclose(follow.camera.world_to_cam[0], np.eye(4), atol=1e-9)  # frame 0's camera
+    np.testing.assert_allclose(follow.gravity, fixed.gravity, atol=1e-9)   # the same view direction
+    assert np.abs(follow.camera.world_to_cam[-1] - np.eye(4)).max() > 0.1   # the camera moved
+    spread = lambda off: np.ptp(off, axis=0).max()  # noqa: E731
+    assert spread(off_follow) < spread(off_fixed) / 3, (spread(off_follow), spread(off_fixed))
+    np.testing.assert_allclose(depth[8:-8], 0.8, atol=0.03)   # the object 0.8 m ahead (smoothed aim)
+    with pytest.raises(PipelineError, match=r"virtual_camera must be one of fixed, follow, got 'orbit'"):
+        adapter.load_ground_truth(source_view(adapter, "far", {**base, "virtual_camera": "orbit"}))
+
+
 def test_mano_as_given_and_without_the_model(tmp_path):
     adapter = load_adapter("hoi")
     cap = capture(T, "mano")

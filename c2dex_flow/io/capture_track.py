@@ -9,7 +9,11 @@ The hand becomes MANO-layout parameters of one hand model:
 
 The world frame of the track is the camera's (the pipeline's convention): the capture's own
 camera when meta.json has one, else a virtual camera (640 × 480, 60° wide) 0.8 m from the
-mean object position, looking at it level with gravity from 30° above.
+object, looking at it level with gravity from 30° above. `fixed` (the default) looks at the
+object's mean position from one place; `follow` keeps that view of the object's smoothed
+position in every frame, so an object carried far stays in the image (GRAB's passes leave the
+fixed view in up to 38 % of their frames). With `follow` the track's world is the first
+frame's camera and `CameraTrack.world_to_cam` moves.
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ VIRTUAL_SIZE = (640, 480)
 VIRTUAL_FOV_DEG = 60.0
 VIRTUAL_DISTANCE = 0.8
 VIRTUAL_ELEVATION_DEG = 30.0
+VIRTUAL_MODES = ("fixed", "follow")
+FOLLOW_SMOOTH_S = 0.5               # s: Gaussian σ of the object position the following camera aims at
 # MANO-topology (778 vertices) fingertips, thumb to little (smplx's `vertex_ids["mano"]`).
 MANO_TIP_VERTICES = (744, 320, 443, 554, 671)
 MANO_VERTICES = 778
@@ -43,7 +49,27 @@ class HandFromCapture:
 
 def virtual_camera(object_poses: np.ndarray, gravity: np.ndarray | None) -> CaptureCamera:
     """A camera that sees the object's mean position from 30° above (gravity unknown: -z down)."""
-    centre = np.asarray(object_poses)[:, :3, 3].mean(0)
+    return _camera_at(np.asarray(object_poses)[:, :3, 3].mean(0), gravity)
+
+
+def following_camera(object_poses: np.ndarray, valid: np.ndarray, gravity: np.ndarray | None,
+                     fps: float) -> tuple[CaptureCamera, np.ndarray]:
+    """(the first frame's camera, (T, 4, 4) world → camera of every frame): the view of
+    `virtual_camera`, aimed each frame at the object's position smoothed over `FOLLOW_SMOOTH_S`
+    (frames where the object is not valid take the valid neighbours' value)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    p = np.asarray(object_poses, np.float64)[:, :3, 3]
+    w = np.asarray(valid, np.float64)
+    sigma = FOLLOW_SMOOTH_S * fps
+    num = gaussian_filter1d(p * w[:, None], sigma, axis=0, mode="nearest")
+    den = gaussian_filter1d(w, sigma, mode="nearest")[:, None]
+    centres = np.where(den > 1e-6, num / np.maximum(den, 1e-12), p[valid].mean(0))
+    cams = [_camera_at(c, gravity) for c in centres]
+    return cams[0], np.stack([np.asarray(c.world_to_cam, np.float64) for c in cams])
+
+
+def _camera_at(centre: np.ndarray, gravity: np.ndarray | None) -> CaptureCamera:
     down = gravity if gravity is not None else np.array([0.0, 0.0, -1.0])
     up = -down / np.linalg.norm(down)
     side = np.cross(up, [1.0, 0.0, 0.0])
@@ -131,16 +157,24 @@ def mano_hand(capture: Capture, mano_file: Path) -> HandFromCapture:
                            None)
 
 
-def capture_track(capture: Capture, hand: HandFromCapture, gravity_override: np.ndarray | None = None
-                  ) -> HOITrack:
-    """The HOITrack in the camera frame (the capture's camera, else `virtual_camera`)."""
+def capture_track(capture: Capture, hand: HandFromCapture, gravity_override: np.ndarray | None = None,
+                  virtual: str = "fixed") -> HOITrack:
+    """The HOITrack in the camera frame (the capture's camera, else the `virtual` one: module doc)."""
     from . import mano_convert as mc
 
+    if virtual not in VIRTUAL_MODES:
+        raise ValueError(f"virtual camera must be one of {VIRTUAL_MODES}, got {virtual!r}")
     gravity = gravity_override if gravity_override is not None else capture.gravity
-    cam = capture.camera or virtual_camera(capture.object_poses[capture.object_valid if capture.object_valid
-                                                                is not None else slice(None)], gravity)
-    w2c = np.asarray(cam.world_to_cam, np.float64)
     T = capture.n_frames
+    valid = capture.object_valid if capture.object_valid is not None else np.ones(T, bool)
+    moving = None
+    if capture.camera is not None:
+        cam = capture.camera
+    elif virtual == "follow":
+        cam, moving = following_camera(capture.object_poses, valid, gravity, capture.fps)
+    else:
+        cam = virtual_camera(capture.object_poses[valid], gravity)
+    w2c = np.asarray(cam.world_to_cam, np.float64)
     h = hand.hand
     j0 = hand.rest_wrist
     rot, transl = mc.hand_to_frame(h.rot, h.transl, j0, w2c)
@@ -149,7 +183,8 @@ def capture_track(capture: Capture, hand: HandFromCapture, gravity_override: np.
     poses = np.where(obj_valid[:, None, None], capture.object_poses, np.eye(4))
     obj = ObjectTrajectory(capture.object_name, capture.mesh.copy(), w2c @ poses, obj_valid.copy())
     g = None if gravity is None else w2c[:3, :3] @ np.asarray(gravity, np.float64)
-    camera = CameraTrack(np.asarray(cam.K, np.float64), np.tile(np.eye(4), (T, 1, 1)), cam.width, cam.height)
+    frames_w2c = np.tile(np.eye(4), (T, 1, 1)) if moving is None else moving @ np.linalg.inv(w2c)
+    camera = CameraTrack(np.asarray(cam.K, np.float64), frames_w2c, cam.width, cam.height)
     return HOITrack(float(capture.fps), g, hand_traj, obj, camera)
 
 
