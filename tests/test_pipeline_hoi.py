@@ -62,3 +62,22 @@ def test_hoi_metrics_and_figure_for_both_variants(project):
     again = project.c2dex("run", "hoi-metrics", "figures", "--variant", "full", "--variant", "wo_cc",
                           "--set", "hoi.iterations=60")
     assert " 0 computed" in again.stdout
+
+
+def test_contact_causes_through_the_engine(project):
+    """`contact-causes`: one row per swap and sequence, each swap's own observations, the table's means."""
+    run = project.c2dex("run", "contact-causes", "-j", "2")
+    assert " 0 failed, 0 skipped" in run.stdout
+    rows = list(csv.DictReader((project.root / "results/synth/contact_causes.csv").open()))
+    swaps = ("estimate", "true_depth", "true_object", "true_hand", "true_segments", "truth")
+    assert sorted((r["seq"], r["swap"]) for r in rows) == sorted((s, w) for s in ("seq_0000", "seq_0001")
+                                                                   for w in swaps)
+    touched = {r["swap"]: r for r in rows if r["seq"] == "seq_0000"}
+    assert float(touched["estimate"]["observations"]) > 0
+    assert float(touched["truth"]["wrong_removed"]) > 0                     # the truth removes wrong ones
+    assert touched["true_segments"]["obs_precision"] == touched["estimate"]["obs_precision"]
+    # the sequence without contact: nothing true to find, no stable contact from the truth
+    untouched = {r["swap"]: r for r in rows if r["seq"] == "seq_0001"}
+    assert float(untouched["truth"]["n_stable_contacts"]) == 0.0
+    table = (project.root / "results/synth/contact_causes.md").read_text()
+    assert "| truth | 2 |" in table and "wrong_3_10mm" in table
