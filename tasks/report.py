@@ -80,11 +80,11 @@ def _frames(art) -> list[str]:
     return names
 
 
-def _images(frames_art, names: list[str], camera):
-    """The frames to draw over: the decoded video's, else a blank canvas of the camera's size."""
+def _images(frames_art, names: list[str], camera, n: int):
+    """The `n` frames to draw over: the decoded video's, else a blank canvas of the camera's size."""
     if frames_art is None:
-        return (np.full((camera.height, camera.width, 3), BLANK, np.uint8) for _ in names)
-    return (_read_frame(frames_art.file(n)) for n in names)
+        return (np.full((camera.height, camera.width, 3), BLANK, np.uint8) for _ in range(n))
+    return (_read_frame(frames_art.file(name)) for name in names)
 
 
 def report(ctx):
@@ -99,8 +99,8 @@ def report(ctx):
     missing = "; ".join(f"{label}: {state}" for label, state in stages.items() if state != "shown")
     frames_art = ctx.input("frames")
     T = solved.n_frames
-    names = _frames(frames_art) if frames_art is not None else [f"blank/{i:06d}" for i in range(T)]
-    if len(names) != T:
+    names = _frames(frames_art) if frames_art is not None else []
+    if frames_art is not None and len(names) != T:
         raise ValueError(f"{ctx.seq}: {len(names)} frames, the HOI track has {T}")
 
     hand = load_track_hand(solved.hand.backend, solved.hand.side, ctx.params["hand.mano_dir"], ctx.root)
@@ -142,7 +142,7 @@ def report(ctx):
     cfg = ctx.params["report"]
     title = f"{ctx.seq} [{ctx.variant}]"
     videos = {"mp4v": ctx.out.path("overlay.mp4"), "VP80": ctx.out.path("overlay.webm")}  # webm: browsers
-    n = write_overlay(videos, _images(frames_art, names, solved.camera), scene)
+    n = write_overlay(videos, _images(frames_art, names, solved.camera, T), scene)
     freq = contact_frequency(solved.object.mesh.vertices, scene.contacts_canonical(), scene.contact_frame, T,
                              cfg["contact_radius"])
     contact_heatmap(ctx.out.path("contacts.png"), solved.object.mesh.vertices, freq,

@@ -5,12 +5,11 @@ the wrong ones, and an estimate that is the truth leaves nothing to remove."""
 from __future__ import annotations
 
 import copy
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
 from conftest import synth_folder
+from test_adapter_video import load_adapter, source_view
 
 from c2dex_flow.hand import load_human_hand
 from c2dex_flow.hoi.contact_causes import (
@@ -33,19 +32,12 @@ def sequence(tmp_path_factory):
     root = synth_folder(tmp_path_factory, "causes", SynthConfig(n=1, seed=5, min_frames=40, max_frames=40,
                                                                 objects=("005_tomato_soup_can",)))
     seq = list_sequences(root)[0]
-    adapter_file = Path(__file__).parents[1] / "datasets/synthetic.py"
-    spec = importlib.util.spec_from_file_location("synthetic", adapter_file)
-    adapter = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(adapter)
-
-    class Source:
-        files = adapter.sources(seq, {"root": root})
-
+    adapter = load_adapter("synthetic")
     gt = read_gt(SequencePaths(root / seq))
     track = ground_truth_in_camera(gt)
     hand = load_human_hand("anny")
     truth = Truth.build(hand, track, [], np.asarray(gt["meta"]["held"], bool))
-    return hand, adapter.load_perception(Source), track, truth
+    return hand, adapter.load_perception(source_view(adapter, seq, {"root": str(root)})), track, truth
 
 
 def test_depth_correction_moves_the_wrist_along_its_ray_to_the_true_distance(sequence):

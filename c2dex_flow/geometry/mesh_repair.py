@@ -190,11 +190,9 @@ def unique_oriented_faces(faces: np.ndarray) -> np.ndarray:
     group = group.reshape(-1)
     net = np.zeros(group.max() + 1, dtype=np.int64)
     np.add.at(net, group, sign)
+    survivors = np.flatnonzero(sign == np.sign(net[group]))   # in face order: np.unique keeps the first
     keep = np.zeros(len(faces), dtype=bool)
-    taken = np.zeros(len(net), dtype=bool)
-    for index in np.flatnonzero(sign == np.sign(net[group])):
-        if not taken[group[index]]:
-            keep[index] = taken[group[index]] = True
+    keep[survivors[np.unique(group[survivors], return_index=True)[1]]] = True
     return keep
 
 
