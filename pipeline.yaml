@@ -115,6 +115,11 @@ params:
     reg_rot_accel: 10.0
     reg_pose_velocity: 50.0
     contact_scale: 2.0     # cm: > 0 makes L_contact robust (Geman–McClure; our option, hoi/solve.py)
+    refine_object: false   # true: the object's pose shares the correction (our option, issue 23; hoi/solve.py)
+    reg_object_rot: 10.0   # its L_reg sub-weights: anchors to the imported poses …
+    reg_object_transl: 1.0
+    reg_object_transl_accel: 10.0  # … and smoothness of the corrected trajectory
+    reg_object_rot_accel: 10.0
 
   # --- retargeting (issue 9; tasks/retarget.py) -------------------------------------------
   retarget:
@@ -170,6 +175,8 @@ variants:
   # thumb's targets moved to oppose the other pads, and the hand opens 2 cm off the surface for
   # 8 frames before each grasp onset ---
   oppose: {retarget.oppose.enabled: true, sim.grip.approach_frames: 8, sim.grip.clearance: 0.02}
+  # --- issue 23: the object's pose shares the HOI solve's correction (hoi/solve.py) ---
+  refine_obj: {hoi.refine_object: true}
 
 defaults: {dataset: synth, variants: [full], targets: [import, hoi-metrics, figures]}
 

@@ -14,7 +14,7 @@ from c2dex_flow.hand import load_track_hand
 from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
 from c2dex_flow.hoi.contact_causes import SWAPS, ChainConfig, contact_causes
 from c2dex_flow.hoi.evaluate import EvalConfig, score_contacts, score_hand, score_truth
-from c2dex_flow.hoi.solve import HOISolveConfig, solve_hoi
+from c2dex_flow.hoi.solve import MM, HOISolveConfig, solve_hoi
 from c2dex_flow.io.hoi import read_held_labels, read_hoi, write_hoi
 from c2dex_flow.io.truth import Truth, read_truth, write_truth
 from c2dex_flow.report.tables import markdown_table, method_means
@@ -120,6 +120,11 @@ def hoi_solve(ctx):
     result = solve_hoi(_hand_model(ctx, track), track.hand, model, track.object.poses,
                        (t["frame"], t["vertex"], t["target"].reshape(-1, 3)), cfg)
     track.hand = result.hand
+    if result.object_poses is not None:  # hoi.refine_object: the object's pose shared the correction
+        shift = np.linalg.norm(result.object_poses[:, :3, 3] - track.object.poses[:, :3, 3], axis=1)
+        track.object.poses = result.object_poses
+        ctx.out.info.update({"object_shift_mm_mean": float(MM * shift.mean()),
+                             "object_shift_mm_max": float(MM * shift.max())})
     write_hoi(ctx.out, track)
     ctx.out.info.update({"loss_curve": result.loss_curve, "wall_s": result.wall_s,
                          "per_iteration_s": result.per_iteration_s})
@@ -185,7 +190,7 @@ def hoi_eval(ctx):
 
 METRIC_COLUMNS = ["pen_max_mm", "pen_frac_5mm", "contact_precision", "contact_recall", "contact_f1",
                   "target_err_mm", "n_stable_contacts", "mpjpe_mm", "rr_mpjpe_mm", "pmpjpe_mm",
-                  "jitter_mm", "sd_cm", "cd_cm2", "f5_pct", "obs_precision", "obs_recall",
+                  "obj_mpjpe_mm", "jitter_mm", "sd_cm", "cd_cm2", "f5_pct", "obs_precision", "obs_recall",
                   "target_precision", "target_recall", "est_pen_max_mm"]
 
 

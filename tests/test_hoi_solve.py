@@ -180,3 +180,112 @@ def test_robust_contact_bounds_the_pull_of_a_far_target(hand, box):
 
     assert pull(0.2, 2.0) < 0.02 * pull(0.2, 0.0)
     assert pull(0.002, 2.0) == pytest.approx(pull(0.002, 0.0), rel=0.02)
+
+
+# -- the object's pose as a variable (`refine_object`) -------------------------------------------
+
+REFINE = HOISolveConfig(refine_object=True)
+
+
+def _moved(variables, steps=(0.05, 0.02, 0.1, 0.03, 0.2)):
+    with torch.no_grad():
+        for x, step in zip(variables, steps, strict=True):
+            x.add_(step)
+
+
+@pytest.mark.parametrize("path", ["plain", "fused"])
+@pytest.mark.parametrize("term", ["contact", "sdf", "reg"])
+def test_object_variables_match_finite_differences(term, path, box):
+    hand64 = load_human_hand("anny", dtype=torch.float64)
+    init, poses, targets = _deep_case(T=4)
+    objective = HOIObjective(hand64, init, box, poses, targets, REFINE, dtype=torch.float64)
+    variables = objective.initial_variables()
+    assert len(variables) == 5
+    _moved(variables)
+    objective.refresh(*variables)
+    evaluate = objective if path == "plain" else objective.fused
+    assert float(evaluate(*variables)[term].detach()) > 0  # the term acts
+    _directional_check(lambda: evaluate(*variables)[term], list(variables[3:]))
+
+
+def test_fused_object_gradients_equal_the_plain_ones(box):
+    hand64 = load_human_hand("anny", dtype=torch.float64)
+    init, poses, targets = _deep_case()
+    objective = HOIObjective(hand64, init, box, poses, targets, REFINE, dtype=torch.float64)
+    variables = objective.initial_variables()
+    _moved(variables)
+    out = {}
+    for name, evaluate in (("plain", objective), ("fused", objective.fused)):
+        for x in variables:
+            x.grad = None
+        terms = evaluate(*variables, refresh=True)
+        terms["total"].backward()
+        out[name] = ({k: float(v.detach()) for k, v in terms.items()}, [x.grad.clone() for x in variables])
+    (plain, g_plain), (fused, g_fused) = out["plain"], out["fused"]
+    for k in plain:
+        assert fused[k] == pytest.approx(plain[k], rel=1e-10), k
+    for a, b in zip(g_plain, g_fused, strict=True):
+        assert torch.allclose(a, b, rtol=1e-8, atol=1e-11)
+    assert float(g_fused[4].norm()) > 0 and float(g_fused[3].norm()) > 0  # the object is pulled
+
+
+def test_fixed_object_is_the_default_and_unchanged(hand, box):
+    """Off by default; on, with object anchors too stiff to move it, the hand's solve is the
+    fixed-object one (Adam's steps are scale-free, so a stiff anchor keeps the object within a
+    fraction of a step, not exactly)."""
+    init, poses, targets = _deep_case()
+    cfg = HOISolveConfig(iterations=40)
+    assert not cfg.refine_object
+    fixed = solve_hoi(hand, init, box, poses, targets, cfg)
+    assert fixed.object_poses is None
+    stiff = HOISolveConfig(iterations=40, refine_object=True, reg_object_rot=1e9, reg_object_transl=1e9)
+    moving = solve_hoi(hand, init, box, poses, targets, stiff)
+    assert np.abs(moving.object_poses - poses).max() < 1e-3
+    assert np.abs(moving.hand.transl - fixed.hand.transl).max() < 5e-4
+
+
+def test_object_shares_the_contact_correction(hand, box):
+    """Targets 2 cm from their vertices along x (the tracker put the object 2 cm off): with the
+    object's pose free, hand and object meet between their imports, each moving part of the way,
+    and the hand moves less than with the object fixed."""
+    T = 6
+    init = _pressed_hand(T, depth=-0.01)   # 1 cm above the top face: no penetration
+    poses = np.tile(np.eye(4), (T, 1, 1))
+    v0 = trajectory_vertices(hand, init)
+    idx = np.argsort(v0[0, :, 2])[:6]
+    frames, vertex = np.repeat(np.arange(T), len(idx)), np.tile(idx, T)
+    target = v0[frames, vertex] + [0.02, 0.0, 0.0]
+    cfg = dict(iterations=300, w_sdf=0.0, reg_pose=1e3)
+    fixed = solve_hoi(hand, init, box, poses, (frames, vertex, target), HOISolveConfig(**cfg))
+    shared = solve_hoi(hand, init, box, poses, (frames, vertex, target),
+                       HOISolveConfig(refine_object=True, **cfg))
+    hand_fixed = (fixed.hand.transl - init.transl)[:, 0].mean()
+    hand_shared = (shared.hand.transl - init.transl)[:, 0].mean()
+    obj_shared = (shared.object_poses[:, 0, 3] - poses[:, 0, 3]).mean()
+    assert hand_fixed > 0.0004 and 0.0002 < hand_shared < hand_fixed
+    assert obj_shared < -0.002      # the object comes towards the hand (measured: 4 mm, hand 0.7 mm)
+    # the gap that remains is smaller with both moving
+    gap_fixed = 0.02 - hand_fixed
+    gap_shared = 0.02 - hand_shared + obj_shared
+    assert gap_shared < gap_fixed
+
+
+def test_penetration_pushes_the_object_away(hand, box):
+    """A palm pressed into the box and no targets: with the object free, the SDF term moves the
+    object down, away from the hand, and the same iterations remove more penetration than with
+    the object fixed (measured: 26 mm → 14.8 fixed, 11.6 shared)."""
+    T = 4
+    init = _pressed_hand(T, depth=0.008)
+    poses = np.tile(np.eye(4), (T, 1, 1))
+    empty = (np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)))
+
+    def pen(track, object_poses):
+        verts = trajectory_vertices(hand, track)
+        with torch.no_grad():
+            local = torch.as_tensor(to_object_frame(verts, object_poses), dtype=torch.float32)
+            return penetration(box.sdf(local).numpy())[0]
+
+    fixed = solve_hoi(hand, init, box, poses, empty, HOISolveConfig(iterations=150))
+    shared = solve_hoi(hand, init, box, poses, empty, HOISolveConfig(iterations=150, refine_object=True))
+    assert (shared.object_poses[:, 2, 3] < -0.0015).all()
+    assert pen(shared.hand, shared.object_poses) < 0.9 * pen(fixed.hand, poses) < 0.9 * pen(init, poses)

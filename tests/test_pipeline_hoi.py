@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import json
 
 import pytest
 from conftest import c2dex_project
@@ -81,3 +82,25 @@ def test_contact_causes_through_the_engine(project):
     assert float(untouched["truth"]["n_stable_contacts"]) == 0.0
     table = (project.root / "results/synth/contact_causes.md").read_text()
     assert "| truth | 2 |" in table and "wrong_3_10mm" in table
+
+
+def test_refine_object_variant_moves_the_object(project):
+    """`refine_obj` (hoi.refine_object): the solve writes moved object poses, its evaluation scores
+    them (the posed Chamfer and the object-relative MPJPE change), the paper's `full` keeps the
+    imported poses (its Chamfer is init's)."""
+    run = project.c2dex("run", "hoi-metrics", "--variant", "full", "--variant", "refine_obj",
+                        "-j", "2", "--set", "hoi.iterations=60")
+    assert " 0 failed, 0 skipped" in run.stdout
+    shifts = {}
+    for manifest in (project.root / "cache/objects/hoi_solve").glob("*/*/manifest.json"):
+        m = json.loads(manifest.read_text())
+        if m["seq"] == "seq_0000":
+            shifts[m["variant"]] = m["info"].get("object_shift_mm_mean")
+    assert shifts["full"] is None and shifts["refine_obj"] > 0.01
+    rows = [r for r in csv.DictReader((project.root / "results/synth/hoi_metrics.csv").open())
+            if r["seq"] == "seq_0000"]
+    by = {(r["variant"], r["stage"]): r for r in rows}
+    init, full, moved = by[("full", "init")], by[("full", "solved")], by[("refine_obj", "solved")]
+    assert full["cd_cm2"] == init["cd_cm2"] and moved["cd_cm2"] != init["cd_cm2"]
+    assert float(by[("full", "truth")]["obj_mpjpe_mm"]) == 0.0
+    assert float(moved["obj_mpjpe_mm"]) > 0 and moved["obj_mpjpe_mm"] != full["obj_mpjpe_mm"]

@@ -88,6 +88,7 @@ def _score(hand_model, track: HOITrack, world: np.ndarray, kp: np.ndarray, truth
     row = {"pen_max_mm": MM * pen_max, "pen_frac_5mm": pen_frac, "contact_precision": precision,
            "contact_recall": recall, "contact_f1": f1, "mpjpe_mm": MM * mpjpe(kp, truth.keypoints),
            "rr_mpjpe_mm": MM * root_relative_mpjpe(kp, truth.keypoints),
+           "obj_mpjpe_mm": MM * _object_relative_mpjpe(kp, track.object.poses, truth),
            "pmpjpe_mm": MM * pa_mpjpe(kp, truth.keypoints),
            "jitter_mm": MM * contact_jitter(local, truth.contact, truth.held),
            "sd_cm": CM * _sd(world, pieces, truth, cfg), "cd_cm2": cd, "f5_pct": f5,
@@ -96,6 +97,17 @@ def _score(hand_model, track: HOITrack, world: np.ndarray, kp: np.ndarray, truth
         row["est_pen_max_mm"] = MM * penetration(object_sdf(estimate_model, to_object_frame(world,
                                                                                       track.object.poses)))[0]
     return row
+
+
+def _object_relative_mpjpe(kp: np.ndarray, object_poses: np.ndarray, truth: Truth) -> float:
+    """MPJPE (m) of the keypoints (T, 21, 3) in their own object's frame (the estimate's object
+    poses) against the true keypoints in the true object's frame, over the true held frames:
+    the hand as the object sees it, which is what retargeting transfers. NaN without held frames."""
+    held = np.flatnonzero(truth.held)
+    if not len(held):
+        return float("nan")
+    return mpjpe(to_object_frame(kp[held], object_poses[held]),
+                 to_object_frame(truth.keypoints[held], truth.track.object.poses[held]))
 
 
 def score_contacts(targets: tuple[np.ndarray, np.ndarray, np.ndarray], n_stable: int,

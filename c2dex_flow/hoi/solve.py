@@ -1,5 +1,12 @@
 """The HOI solve: refine θ_t (articulation, global rotation) and τ_t (translation) of the hand,
-with the object trajectory fixed, for λ_c·L_contact + λ_sdf·L_sdf + λ_reg·L_reg.
+with the object trajectory fixed (the paper), for λ_c·L_contact + λ_sdf·L_sdf + λ_reg·L_reg.
+
+With `refine_object` (our option, issue 23) the object's pose shares the correction: a per-frame
+rotation δω_o (about the object's origin, applied on the left in the world frame) and
+translation δτ_o (cm) become variables too. The contact targets are fixed in the object's frame
+and move with it; L_sdf pushes hand and object apart; L_reg gains
+g·‖δω_o‖² + h·‖δτ_o‖² + i·‖Δ²(τ⁰_o + δτ_o)‖² + j·‖Δ²δω_o‖² (`reg_object_*`), the object's
+counterparts of the hand's anchors and smoothness terms.
 
 Terms (units chosen so that the default weights 8.0 / 0.01 / 10.0 balance):
 - L_contact: mean over frames of the mean over that frame's stable-contact targets of
@@ -52,11 +59,18 @@ class HOISolveConfig:
     reg_rot_accel: float = 10.0     # ‖Δ²ω‖²
     reg_pose_velocity: float = 50.0  # ‖Δθ‖²
     contact_scale: float = 2.0   # cm: > 0 makes L_contact robust (Geman–McClure with this scale; 0: squared)
+    # the object's pose as a variable too (our option; off: the paper's fixed object)
+    refine_object: bool = False
+    reg_object_rot: float = 10.0          # ‖δω_o‖²
+    reg_object_transl: float = 1.0        # ‖δτ_o‖² (cm²)
+    reg_object_transl_accel: float = 10.0  # ‖Δ²(τ⁰_o + δτ_o)‖² (cm²)
+    reg_object_rot_accel: float = 10.0     # ‖Δ²δω_o‖²
 
 
 @dataclass
 class SolveResult:
     hand: HandTrajectory
+    object_poses: np.ndarray | None = None   # (T, 4, 4) refined object poses; None: the object was fixed
     loss_curve: dict[str, list[float]] = field(default_factory=dict)
     wall_s: float = 0.0
     per_iteration_s: float = 0.0
@@ -88,27 +102,51 @@ class _VertexTerms(torch.autograd.Function):
     hand-written backward. The same values as `HOIObjective.__call__` (the same operations on
     the same numbers, in the same order), but two column gathers forward and one scatter per
     term backward instead of autograd through an object-frame product of every vertex, its
-    gathers and their zero-filled scatters (most of the solve's cost beyond the hand itself)."""
+    gathers and their zero-filled scatters (most of the solve's cost beyond the hand itself).
+
+    obj_R (T, 3, 3), obj_t (T, 3): the object's poses; with `refine_object` they carry
+    gradients (∂L/∂R_t = Σ (x − t) ⊗ ∇_local L for the SDF, Σ ∇_target L ⊗ c for a target
+    c in the object's frame), otherwise they are the objective's constants."""
 
     @staticmethod
-    def forward(ctx, p, objective):  # type: ignore[override]
+    def forward(ctx, p, obj_R, obj_t, objective):  # type: ignore[override]
         o, T = objective, p.shape[2]
         flat = p.detach().reshape(3, -1)  # column vertex·T + frame
         ctx.shape = p.shape
         ctx.sdf_grad = ctx.contact_grad = None
+        moving = o.cfg.refine_object
+        if moving:  # the near pairs' and targets' poses from the current object poses
+            Rp = obj_R.detach().permute(1, 2, 0).contiguous()
+            near_R = _columns(Rp, o.near_f)
+            near_Rt = near_R.transpose(0, 1).contiguous()
+            near_t = obj_t.detach().T.contiguous().index_select(1, o.near_f)
+        else:
+            near_R, near_Rt, near_t = o.near_R, o.near_Rt, o.near_t
         # L_sdf over the near pairs; only φ < 0 has a value and a gradient
-        local = _combine(flat.index_select(1, o.near_col) - o.near_t, o.near_R)  # Rᵀ(x − t)
+        offset = flat.index_select(1, o.near_col) - near_t
+        local = _combine(offset, near_R)  # Rᵀ(x − t)
         phi, dphi = (torch.from_numpy(a) for a in o.model.sdf_grid.evaluate(local.T.numpy()))
         depth = torch.relu(-phi * MM)
         sdf = depth.pow(2).sum() / T
         hit = torch.nonzero(depth > 0).flatten()
+        ctx.object_terms = []  # (frames, ∂L/∂R rows (n, 9), ∂L/∂t rows (n, 3)) per term
         if len(hit):
             # ∂L_sdf/∂x = R · (−2 MM depth / T) ∇φ
             g_local = (dphi.index_select(0, hit) * (depth.index_select(0, hit) * (-2.0 * MM / T))[:, None])
-            ctx.sdf_grad = _combine(g_local.T.contiguous(), _columns(o.near_Rt, hit))
+            ctx.sdf_grad = _combine(g_local.T.contiguous(), _columns(near_Rt, hit))
             ctx.sdf_cols = o.near_col.index_select(0, hit)
+            if moving:
+                d = offset.index_select(1, hit).T
+                ctx.object_terms.append(("sdf", o.near_f.index_select(0, hit),
+                                         (d[:, :, None] * g_local[:, None, :]).reshape(-1, 9),
+                                         -ctx.sdf_grad.T))
         if len(o.tgt_f):
-            diff = (flat.index_select(1, o.tgt_col) - o.tgt_xp) * CM
+            if moving:  # targets fixed in the object's frame: R_f c + t_f
+                R_ft = _columns(obj_R.detach().transpose(1, 2).permute(1, 2, 0).contiguous(), o.tgt_f)
+                tgt = _combine(o.tgt_cp, R_ft) + obj_t.detach().T.index_select(1, o.tgt_f)
+            else:
+                tgt = o.tgt_xp
+            diff = (flat.index_select(1, o.tgt_col) - tgt) * CM
             sq = diff.pow(2)
             d2 = sq[0] + sq[1] + sq[2]
             slope = o.tgt_w  # ∂L_contact/∂d² per target
@@ -120,6 +158,10 @@ class _VertexTerms(torch.autograd.Function):
             contact = per_frame.sum() / o.n_contact_frames
             ctx.contact_grad = diff * (slope * (2.0 * CM))
             ctx.contact_cols = o.tgt_col
+            if moving:
+                g = -ctx.contact_grad.T  # ∂L/∂target
+                rows_R = (g[:, :, None] * o.tgt_cp.T[:, None, :]).reshape(-1, 9)
+                ctx.object_terms.append(("contact", o.tgt_f, rows_R, g))
         else:
             contact = p.new_zeros(())
         return contact, sdf
@@ -132,7 +174,16 @@ class _VertexTerms(torch.autograd.Function):
             out.index_add_(1, ctx.contact_cols, ctx.contact_grad * grad_contact)
         if ctx.sdf_grad is not None:
             out.index_add_(1, ctx.sdf_cols, ctx.sdf_grad * grad_sdf)
-        return out.view(ctx.shape), None
+        g_R = g_t = None
+        if ctx.needs_input_grad[1] or ctx.needs_input_grad[2]:
+            T = ctx.shape[2]
+            g_R, g_t = torch.zeros(T, 9, dtype=out.dtype), torch.zeros(T, 3, dtype=out.dtype)
+            for term, frames, rows_R, rows_t in ctx.object_terms:
+                scale = grad_sdf if term == "sdf" else grad_contact
+                g_R.index_add_(0, frames, rows_R * scale)
+                g_t.index_add_(0, frames, rows_t * scale)
+            g_R = g_R.view(T, 3, 3)
+        return out.view(ctx.shape), g_R, g_t, None
 
 
 class _Regulariser(torch.autograd.Function):
@@ -229,14 +280,27 @@ class HOIObjective:
         self.tgt_col = self.tgt_v * T + self.tgt_f
         self.tgt_xp = self.tgt_x.T.contiguous()
         self.tgt_w = 1.0 / (self.counts[self.tgt_f] * self.n_contact_frames)  # ∂L_contact/∂d² (squared)
-        self.obj_Rp = self.obj_R.permute(1, 2, 0).contiguous()  # (3, 3, T): [j, i, t] = R_t[j, i]
-        self.obj_tp = self.obj_t.T.contiguous()                 # (3, T)
+        # the targets in their frame's object frame, c = R⁰ᵀ(x − t⁰) (`refine_object` moves them)
+        self.tgt_c = torch.einsum("kji,kj->ki", self.obj_R[self.tgt_f], self.tgt_x - self.obj_t[self.tgt_f])
+        self.tgt_cp = self.tgt_c.T.contiguous()
         self.near_f = self.near_v = None
         self.radius = float(np.linalg.norm(model.mesh.vertices, axis=1).max())
 
-    def initial_variables(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        return (self.pose0.clone().requires_grad_(True), torch.zeros(self.T, 3, dtype=self.dtype,
+    def initial_variables(self) -> tuple[torch.Tensor, ...]:
+        """(θ, Δω, τ cm) of the hand, then (δω_o, δτ_o cm) of the object with `refine_object`."""
+        hand = (self.pose0.clone().requires_grad_(True), torch.zeros(self.T, 3, dtype=self.dtype,
                 requires_grad=True), self.t0_cm.clone().requires_grad_(True))
+        if not self.cfg.refine_object:
+            return hand
+        return hand + tuple(torch.zeros(self.T, 3, dtype=self.dtype, requires_grad=True) for _ in range(2))
+
+    def object_pose(self, obj_rot: torch.Tensor | None = None,
+                    obj_t_cm: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """The object's rotations (T, 3, 3) and positions (T, 3, m) for its variables; the
+        imported poses without them."""
+        if obj_rot is None or obj_t_cm is None:
+            return self.obj_R, self.obj_t
+        return axis_angle_to_matrix(obj_rot) @ self.obj_R, self.obj_t + obj_t_cm / CM
 
     def posed(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor):
         """The hand model's output (`HandOutput`) for the variables: world frame, metres."""
@@ -246,16 +310,19 @@ class HOIObjective:
     def vertices(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor) -> torch.Tensor:
         return self.posed(pose, d_rot, t_cm).vertices   # (T, V, 3) world, metres
 
-    def refresh(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor) -> None:
+    def refresh(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor,
+                obj_rot: torch.Tensor | None = None, obj_t_cm: torch.Tensor | None = None) -> None:
         """Re-select the (frame, vertex) pairs close enough to the object to need the SDF."""
         with torch.no_grad():
-            self._select(self.posed(pose, d_rot, t_cm).planar_vertices)
+            self._select(self.posed(pose, d_rot, t_cm).planar_vertices, *self.object_pose(obj_rot, obj_t_cm))
 
-    def _select(self, planar: torch.Tensor) -> None:
-        """The near pairs from planar vertices (3, V, T), in (frame, vertex) order."""
+    def _select(self, planar: torch.Tensor, obj_R: torch.Tensor, obj_t: torch.Tensor) -> None:
+        """The near pairs from planar vertices (3, V, T) for object poses (T, 3, 3), (T, 3), in
+        (frame, vertex) order."""
         with torch.no_grad():
             T = self.T
-            d = (planar - self.obj_tp[:, None]).reshape(3, -1)  # v − t, column vertex·T + frame
+            obj_Rp, obj_tp = obj_R.detach().permute(1, 2, 0).contiguous(), obj_t.detach().T.contiguous()
+            d = (planar - obj_tp[:, None]).reshape(3, -1)  # v − t, column vertex·T + frame
             sq = d.pow(2)
             # a vertex outside the object's bounding sphere (+ band) cannot be near its surface
             # (‖Rᵀ(v − t)‖ = ‖v − t‖: the test needs no rotation of every vertex)
@@ -263,7 +330,7 @@ class HOIObjective:
             # (frame, vertex) order, as the SDF sums expect
             f, i = torch.nonzero(inside.view(-1, T).T, as_tuple=True)
             cols = i * T + f
-            R = _columns(self.obj_Rp, f)  # (3, 3, C)
+            R = _columns(obj_Rp, f)  # (3, 3, C)
             local = _combine(d.index_select(1, cols), R)  # Rᵀ(v − t), the same numbers as __call__'s
             near = torch.nonzero(self.model.sdf(local.T) < self.cfg.near_band).flatten()
             self.near_f, self.near_v = f[near], i[near]
@@ -271,20 +338,26 @@ class HOIObjective:
             self.near_col = cols[near]
             self.near_R = _columns(R, near)                             # (3, 3, P): [j, i] = R[j, i]
             self.near_Rt = self.near_R.transpose(0, 1).contiguous()     # (3, 3, P): [i, j] = R[j, i]
-            self.near_t = self.obj_tp.index_select(1, self.near_f)      # (3, P)
+            self.near_t = obj_tp.index_select(1, self.near_f)           # (3, P)
 
     def __call__(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor,
+                 obj_rot: torch.Tensor | None = None, obj_t_cm: torch.Tensor | None = None,
                  refresh: bool = False) -> dict[str, torch.Tensor]:
         cfg, T = self.cfg, self.T
         v = self.vertices(pose, d_rot, t_cm)
+        obj_R, obj_t = self.object_pose(obj_rot, obj_t_cm)
         if refresh or self.near_f is None:
-            self._select(v.detach().permute(2, 1, 0))
+            self._select(v.detach().permute(2, 1, 0), obj_R, obj_t)
         f, i = self.near_f, self.near_v
         # all vertices to the object frame in one batched product, then the near ones
-        local = torch.bmm(v - self.obj_t[:, None], self.obj_R)[f, i]
+        local = torch.bmm(v - obj_t[:, None], obj_R)[f, i]
         sdf = torch.relu(-self.model.sdf(local) * MM).pow(2).sum() / T
         if len(self.tgt_f):
-            d2 = ((v[self.tgt_f, self.tgt_v] - self.tgt_x) * CM).pow(2).sum(-1)
+            if obj_rot is None:
+                target = self.tgt_x
+            else:  # targets fixed in the object's frame move with it
+                target = torch.einsum("kji,ki->kj", obj_R[self.tgt_f], self.tgt_c) + obj_t[self.tgt_f]
+            d2 = ((v[self.tgt_f, self.tgt_v] - target) * CM).pow(2).sum(-1)
             if cfg.contact_scale > 0:  # a wrong target (far from its vertex) pulls with bounded force
                 rho2 = cfg.contact_scale ** 2
                 d2 = rho2 * d2 / (d2 + rho2)
@@ -292,21 +365,23 @@ class HOIObjective:
             contact = per_frame.sum() / self.n_contact_frames
         else:
             contact = v.new_zeros(())
-        reg = self._reg(pose, d_rot, t_cm)
+        reg = self._reg(pose, d_rot, t_cm) + self._object_reg(obj_rot, obj_t_cm)
         total = cfg.w_contact * contact + cfg.w_sdf * sdf + cfg.w_reg * reg
         return {"total": total, "contact": contact, "sdf": sdf, "reg": reg}
 
     def fused(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor,
+              obj_rot: torch.Tensor | None = None, obj_t_cm: torch.Tensor | None = None,
               refresh: bool = False) -> dict[str, torch.Tensor]:
         """`__call__`'s terms (the same values; gradients equal up to round-off) with L_contact
         and L_sdf as one node (`_VertexTerms`) on the hand's planar vertices and L_reg as
         another (`_Regulariser`): the solve's path; `__call__` is the plain reference."""
         cfg = self.cfg
         planar = self.posed(pose, d_rot, t_cm).planar_vertices
+        obj_R, obj_t = self.object_pose(obj_rot, obj_t_cm)
         if refresh or self.near_f is None:
-            self._select(planar.detach())
-        contact, sdf = _VertexTerms.apply(planar, self)
-        reg = _Regulariser.apply(pose, d_rot, t_cm, self)
+            self._select(planar.detach(), obj_R, obj_t)
+        contact, sdf = _VertexTerms.apply(planar, obj_R, obj_t, self)
+        reg = _Regulariser.apply(pose, d_rot, t_cm, self) + self._object_reg(obj_rot, obj_t_cm)
         total = cfg.w_contact * contact + cfg.w_sdf * sdf + cfg.w_reg * reg
         return {"total": total, "contact": contact, "sdf": sdf, "reg": reg}
 
@@ -318,6 +393,24 @@ class HOIObjective:
                 + cfg.reg_transl_accel * _mean_sq(_second_difference(t_cm))
                 + cfg.reg_rot_accel * _mean_sq(_second_difference(d_rot))
                 + cfg.reg_pose_velocity * _mean_sq(pose[1:] - pose[:-1]))
+
+    def _object_reg(self, obj_rot: torch.Tensor | None, obj_t_cm: torch.Tensor | None) -> torch.Tensor:
+        """The object's part of L_reg (0 without object variables): anchors to the imported poses,
+        smoothness of the corrected translation and of the rotation's correction."""
+        if obj_rot is None or obj_t_cm is None:
+            return self.pose0.new_zeros(())
+        cfg = self.cfg
+        return (cfg.reg_object_rot * _mean_sq(obj_rot) + cfg.reg_object_transl * _mean_sq(obj_t_cm)
+                + cfg.reg_object_transl_accel * _mean_sq(_second_difference(self.obj_t * CM + obj_t_cm))
+                + cfg.reg_object_rot_accel * _mean_sq(_second_difference(obj_rot)))
+
+    def object_poses(self, obj_rot: torch.Tensor, obj_t_cm: torch.Tensor) -> np.ndarray:
+        """(T, 4, 4) float64 object poses of the variables."""
+        with torch.no_grad():
+            R, t = self.object_pose(obj_rot, obj_t_cm)
+        out = np.tile(np.eye(4), (self.T, 1, 1))
+        out[:, :3, :3], out[:, :3, 3] = R.numpy(), t.numpy()
+        return out
 
     def hand(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor) -> HandTrajectory:
         with torch.no_grad():
@@ -354,4 +447,5 @@ def solve_hoi(hand_model, init: HandTrajectory, model: ObjectModel, object_poses
                 for k, value in terms.items():
                     curve[k].append(float(value.detach()))
         wall = time.perf_counter() - start
-        return SolveResult(objective.hand(*variables), curve, wall, wall / max(1, cfg.iterations))
+        poses = objective.object_poses(*variables[3:]) if cfg.refine_object else None
+        return SolveResult(objective.hand(*variables[:3]), poses, curve, wall, wall / max(1, cfg.iterations))
