@@ -205,3 +205,32 @@ def test_tip_force_is_read_from_the_link_that_carries_the_tip(hand, stepper):
     sim.step(ref.ctrl[1][None], ref.wrist_rot[1][None], ref.wrist_transl[1][None])
     assert sim.tip_force[0, 1] > 0.5 * index.mass * 9.81 and sim.force[0] >= sim.tip_force[0, 1] - 1e-9
     assert (sim.tip_force[0, [0, 2, 3, 4]] == 0).all()
+
+
+def test_rollout_stepper_carries_the_solver_warm_start(hand):
+    """The per-frame rollouts start each frame's constraint solver where mj_step would (the
+    last substep's acceleration), not cold: the warm start follows the `threads` stepper's own
+    `qacc_warmstart` (to the implicit integrator's damping term, a few %), and a snapshot puts
+    it back. (On the v3 dev bench sequence, cold starts moved the object by up to 1.4 mm from
+    mj_step's within 80 frames, warm ones by 0.015 mm: docs/sim.md.)"""
+    traj, obj, g = palm_carry(hand, T=30)
+    model, index = build_scene(hand, cube(), obj[0], g, SceneConfig(table=False))
+    ref = make_reference(traj, index, obj)
+    sims = {s: BatchSim(model, index, FPS, stepper=s) for s in ("rollout", "threads")}
+    for sim in sims.values():
+        sim.reset([0], ref, [0])
+        assert not sim.warmstart.any()
+    for k in range(1, 13):
+        for sim in sims.values():
+            sim.step(ref.ctrl[k][None], ref.wrist_rot[k][None], ref.wrist_transl[k][None])
+    warm, true = sims["rollout"].warmstart[0], sims["threads"].warmstart[0]
+    assert np.linalg.norm(true) > 0.05
+    assert np.linalg.norm(warm - true) < 0.1 * np.linalg.norm(true)
+    sim = sims["rollout"]
+    snap = sim.snapshot(0)
+    sim.step(ref.ctrl[13][None], ref.wrist_rot[13][None], ref.wrist_transl[13][None])
+    after = sim.state[0].copy()
+    sim.restore(snap)
+    assert np.array_equal(sim.warmstart[0], warm)
+    sim.step(ref.ctrl[13][None], ref.wrist_rot[13][None], ref.wrist_transl[13][None])
+    assert np.array_equal(sim.state[0], after)    # the same step again, bit for bit

@@ -103,6 +103,7 @@ class Snapshot:
     n_contacts: int
     tip_force: np.ndarray       # (5,) N
     diverged: bool
+    warmstart: np.ndarray       # (nv,) the constraint solver's warm start (`BatchSim.warmstart`)
 
 
 _EYE = np.eye(3)
@@ -235,6 +236,10 @@ class BatchSim:
                        | mujoco.mjtState.mjSTATE_MOCAP_QUAT)
         self._nstate = mujoco.mj_stateSize(model, self._spec)
         self.state = np.zeros((n, self._nstate))  # FULLPHYSICS state of every copy (read-only outside)
+        # each copy's qacc_warmstart: FULLPHYSICS leaves it out, and a per-frame rollout that
+        # started every frame's solver cold would not be the continuous simulation mj_step runs
+        # (chaotic grasps drift apart by centimetres within a second)
+        self.warmstart = np.zeros((n, model.nv))
         for e, d in enumerate(self.datas):
             mujoco.mj_getState(model, d, self.state[e], self._spec)
         self._tips = np.full((n, 5, 3), np.nan)   # fingertip sites after the last frame
@@ -341,6 +346,7 @@ class BatchSim:
             self._mocap_pos[e], self._mocap_quat[e] = ref.wrist_transl[k], wrist_q[k]
             mujoco.mj_kinematics(m, d)              # the sites; forces read 0 until the first frame
             mujoco.mj_getState(m, d, self.state[e], self._spec)
+            self.warmstart[e] = 0.0                 # mj_resetData's cold start
             self._read_sites(e)
             self.diverged[e] = False
             self.force[e], self.n_contacts[e], self.tip_force[e] = 0.0, 0, 0.0
@@ -350,7 +356,7 @@ class BatchSim:
         """Copy `e`'s whole simulated state (physics, wrist target, last contact read-out)."""
         return Snapshot(self.state[e].copy(), self._mocap_pos[e].copy(), self._mocap_quat[e].copy(),
                         self._tips[e].copy(), float(self.force[e]), int(self.n_contacts[e]),
-                        self.tip_force[e].copy(), bool(self.diverged[e]))
+                        self.tip_force[e].copy(), bool(self.diverged[e]), self.warmstart[e].copy())
 
     def restore(self, snap: Snapshot, envs=None) -> None:
         """Put copies `envs` (default: all) in the state `snap` was taken in: a sampling planner
@@ -362,9 +368,11 @@ class BatchSim:
         self.force[envs], self.n_contacts[envs] = snap.force, snap.n_contacts
         self.tip_force[envs] = snap.tip_force
         self.diverged[envs] = snap.diverged
+        self.warmstart[envs] = snap.warmstart
         if self.stepper == "threads":           # that stepper steps the copies' MjData
             for e in envs:
                 mujoco.mj_setState(self.model, self.datas[e], snap.state, self._spec)
+                self.datas[e].qacc_warmstart[:] = snap.warmstart
         self._cache.clear()
 
     def _read_sites(self, e: int) -> None:
@@ -414,17 +422,18 @@ class BatchSim:
                 mujoco.mj_step(m, d)
             self._contacts(e)
             mujoco.mj_getState(m, d, self.state[e], self._spec)
+            self.warmstart[e] = d.qacc_warmstart
             self._read_sites(e)
             if (d.warning[bad].number != before or not np.isfinite(d.qpos).all()
                     or not np.isfinite(d.qvel).all() or np.abs(d.qvel).max() > self.cfg.max_speed):
                 self.diverged[e] = True
 
-    def _roll(self, init: np.ndarray, control: np.ndarray, nstep: int, sensors: bool
-              ) -> tuple[np.ndarray, np.ndarray | None]:
-        """`mujoco.rollout` of `nstep` steps from `init` (k, nstate) with `control` (k, nstep,
-        ncontrol), or (k, ncontrol) held constant: (states (k, nstep, nstate), sensordata or
-        None). With sensors (the one-step forward pass) in the calling thread, else on the
-        sim's thread pool."""
+    def _roll(self, init: np.ndarray, warmstart: np.ndarray, control: np.ndarray, nstep: int,
+              sensors: bool) -> tuple[np.ndarray, np.ndarray | None]:
+        """`mujoco.rollout` of `nstep` steps from `init` (k, nstate) and the solver's warm start
+        (k, nv) with `control` (k, nstep, ncontrol), or (k, ncontrol) held constant: (states
+        (k, nstep, nstate), sensordata or None). With sensors (the one-step forward pass) in
+        the calling thread, else on the sim's thread pool."""
         m = self.model
         k = len(init)
         if control.ndim == 2:
@@ -439,7 +448,8 @@ class BatchSim:
             pool, datas = (self._fwd_pool, self._fwd_datas) if sensors else (self._rollout_pool,
                                                                                self._thread_datas)
             pool.rollout([m] * k, datas, np.ascontiguousarray(init), control, control_spec=self._cspec,
-                         skip_checks=True, nstep=nstep, state=state, sensordata=sens)
+                         skip_checks=True, nstep=nstep, initial_warmstart=np.ascontiguousarray(warmstart),
+                         state=state, sensordata=sens)
         finally:
             m.opt.disableflags = prev
         return state, sens
@@ -450,7 +460,7 @@ class BatchSim:
         control = np.concatenate([ctrl, mpos, mquat], axis=1)          # where the frame ends
         S = self.substeps
         path = np.concatenate([np.repeat(ctrl[:, None], S, axis=1), path_pos, path_quat], axis=2)
-        state, _ = self._roll(init, path, S, sensors=False)
+        state, _ = self._roll(init, self.warmstart, path, S, sensors=False)
         nq, nv = m.nq, m.nv
         times = np.concatenate([init[:, :1], state[:, :, 0]], axis=1)
         with np.errstate(invalid="ignore"):
@@ -458,6 +468,11 @@ class BatchSim:
                    | ~(np.abs(state[:, :, 1 + nq:1 + nq + nv]).max(axis=(1, 2)) <= self.cfg.max_speed))
         self.diverged |= bad
         live = np.flatnonzero(~self.diverged)
+        # the last substep's acceleration, what mj_step leaves as the next warm start (the
+        # implicit integrator's velocity update differs from qacc by its damping term only)
+        qvel = state[live, :, 1 + nq:1 + nq + nv]
+        before = qvel[:, -2] if S > 1 else init[live, 1 + nq:1 + nq + nv]
+        self.warmstart[live] = (qvel[:, -1] - before) / m.opt.timestep
         self.state[live] = state[live, -1]
         self._cache.clear()
         if len(live) == 0:
@@ -465,7 +480,7 @@ class BatchSim:
         if not self._sensors.ok:
             self._settle(live, ctrl, mpos, mquat)
             return
-        after, sens = self._roll(self.state[live], control[live], 1, sensors=True)
+        after, sens = self._roll(self.state[live], self.warmstart[live], control[live], 1, sensors=True)
         rest = self._read_sensors(live, sens[:, 0], self.state[live, 0], after[:, 0, 0])
         if len(rest):
             self._settle(rest, ctrl, mpos, mquat)
@@ -522,6 +537,7 @@ class BatchSim:
         for e in envs:
             d = self.datas[e]
             mujoco.mj_setState(m, d, self.state[e], self._spec)
+            d.qacc_warmstart[:] = self.warmstart[e]
             d.ctrl[:] = ctrl[e]
             d.mocap_pos[0] = mpos[e]
             d.mocap_quat[0] = mquat[e]
