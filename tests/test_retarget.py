@@ -298,7 +298,7 @@ def test_fused_nodes_match_autograd():
     plain = torch.relu(reach - (centres[:5] - centres[5:]).norm(dim=-1)).square().sum()
     value = float(sphere_overlap(centres, ij, reach).detach())
     assert value == pytest.approx(float(plain.detach()), rel=1e-12)
-    assert float(plain) > 0
+    assert float(plain.detach()) > 0
     assert torch.autograd.gradcheck(lambda c: sphere_overlap(c, ij, reach), (centres,))
     q, r, t = (torch.randn(5, *s, generator=g, dtype=f64, requires_grad=True) for s in ((4,), (3, 3), (3,)))
     assert torch.autograd.gradcheck(lambda *x: temporal_smoothness(*x, 0.05), (q, r, t))
