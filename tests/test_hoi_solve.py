@@ -83,6 +83,19 @@ def _deep_case(T: int = 6):
     return init, poses, (frames, vertex, np.full((3 * T, 3), 0.02))
 
 
+def _both_paths(objective, variables):
+    """(terms, gradients of the total) of the plain path, then of the fused one, each from
+    fresh gradients and a fresh near-pair selection."""
+    out = []
+    for evaluate in (objective, objective.fused):
+        for x in variables:
+            x.grad = None
+        terms = evaluate(*variables, refresh=True)
+        terms["total"].backward()
+        out.append(({k: float(v.detach()) for k, v in terms.items()}, [x.grad.clone() for x in variables]))
+    return out
+
+
 def test_fused_terms_and_gradients_equal_the_plain_ones(box):
     """The solve's fused path (hand-written backward) against autograd through `__call__`."""
     hand64 = load_human_hand("anny", dtype=torch.float64)
@@ -92,14 +105,7 @@ def test_fused_terms_and_gradients_equal_the_plain_ones(box):
     with torch.no_grad():
         for x, step in zip(variables, (0.05, 0.02, 0.1), strict=True):
             x.add_(step)
-    grads = {}
-    for name, evaluate in (("plain", objective), ("fused", objective.fused)):
-        for x in variables:
-            x.grad = None
-        terms = evaluate(*variables, refresh=True)
-        terms["total"].backward()
-        grads[name] = ({k: float(v.detach()) for k, v in terms.items()}, [x.grad.clone() for x in variables])
-    (plain, g_plain), (fused, g_fused) = grads["plain"], grads["fused"]
+    (plain, g_plain), (fused, g_fused) = _both_paths(objective, variables)
     assert plain["sdf"] > 0 and plain["contact"] > 0 and plain["reg"] > 0  # each term acts
     for k in plain:
         assert fused[k] == pytest.approx(plain[k], rel=1e-12), k
@@ -214,14 +220,7 @@ def test_fused_object_gradients_equal_the_plain_ones(box):
     objective = HOIObjective(hand64, init, box, poses, targets, REFINE, dtype=torch.float64)
     variables = objective.initial_variables()
     _moved(variables)
-    out = {}
-    for name, evaluate in (("plain", objective), ("fused", objective.fused)):
-        for x in variables:
-            x.grad = None
-        terms = evaluate(*variables, refresh=True)
-        terms["total"].backward()
-        out[name] = ({k: float(v.detach()) for k, v in terms.items()}, [x.grad.clone() for x in variables])
-    (plain, g_plain), (fused, g_fused) = out["plain"], out["fused"]
+    (plain, g_plain), (fused, g_fused) = _both_paths(objective, variables)
     for k in plain:
         assert fused[k] == pytest.approx(plain[k], rel=1e-10), k
     for a, b in zip(g_plain, g_fused, strict=True):

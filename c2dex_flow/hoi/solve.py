@@ -353,7 +353,7 @@ class HOIObjective:
         local = torch.bmm(v - obj_t[:, None], obj_R)[f, i]
         sdf = torch.relu(-self.model.sdf(local) * MM).pow(2).sum() / T
         if len(self.tgt_f):
-            if obj_rot is None:
+            if obj_rot is None or obj_t_cm is None:   # as `object_pose`: the imported poses
                 target = self.tgt_x
             else:  # targets fixed in the object's frame move with it
                 target = torch.einsum("kji,ki->kj", obj_R[self.tgt_f], self.tgt_c) + obj_t[self.tgt_f]
