@@ -5,12 +5,15 @@ or `--seq` a sequence folder:
 
 - the residual `VecEnv`'s physics steps per second (`num_envs` copies, `threads` threads,
   zero actions, observations and rewards included) against raw `mujoco.rollout` of the same
-  model, the same copies and threads, open-loop through the same reference targets
-  (`vecenv_vs_rollout`, goal ≥ 0.7): `--repeats` blocks of `--frames` env steps, each paired
-  with a raw rollout of the same frames from the same states run next to it (one call of
-  frames × substeps steps); the ratio of the median rates and the median of the pairs'
-  ratios. The raw rollout runs the scene without the read-out sensors
-  (`build_scene(sensors=False)`: the same physics, no sensor work or sensor output);
+  physics (`vecenv_vs_rollout`, goal ≥ 0.7): `--repeats` blocks of `--frames` env steps, each
+  starting every copy at its own random reference frame (termination off in this env, so no
+  copy resets inside a block); after each block one raw rollout call from the block's start
+  states and warm starts through the substep controls the env produced (servo targets and the
+  tracked wrist path, `BatchSim.record_controls`); the ratio of the median rates and the median
+  of the pairs' ratios. The raw rollout runs the scene without the read-out sensors
+  (`build_scene(sensors=False)`: the same physics, no sensor work or sensor output). Also the
+  raw rollout of the reference with the wrist target held per frame, the denominator used
+  until 2026-12-24 (`vecenv_vs_held_reference_rollout`; other physics: the env tracks the wrist);
 - with `--warp N`: the same VecEnv on the MuJoCo Warp stepper (`sim.backend: warp`), N worlds,
   on Warp's device (CUDA where present, else its CPU device), with the device's name
   (`warp_env_frames_per_s`; kernels compiled before the timing);
@@ -74,37 +77,51 @@ def _setup(seq: Path):
 
 
 def paired_rates(mj, raw_mj, index, ref, cfg: EnvConfig, frames: int, blocks: int
-                 ) -> tuple[list[float], list[float], int, list[float], list[float]]:
-    """(VecEnv physics steps/s per block, raw rollout steps/s per block, substeps, the same two
-    per second of this process's CPU time): one env, `blocks` blocks of `frames` env steps;
-    each block's raw rollout starts from the states and frames that block starts from, run
-    just before or just after it (alternating), so the two rates of a pair see the same load."""
+                 ) -> dict[str, list[float]]:
+    """Per block of `frames` env steps (physics steps per second of wall and of this process's
+    CPU time): the VecEnv (`vec`, `vec_cpu`); a raw `mujoco.rollout` of exactly the motion the
+    VecEnv's copies just ran — one call from the block's start states and warm starts through
+    the substep controls the env produced (`BatchSim.record_controls`: servo targets, the
+    tracked wrist path) — run just after it (`raw`, `raw_cpu`); and the raw rollout of the
+    reference with the wrist target held per frame, the denominator used before 2026-12-24
+    (`held`, `held_cpu`: other physics, see docs/sim.md).
+
+    Each block starts every copy at its own random reference frame (a reset, as the env's
+    RSI does) with termination off in this env only, so that no copy resets inside the block
+    and the raw rollout runs the same physics the env ran."""
+    if ref.n_frames < frames + 2:
+        raise SystemExit(f"bench_rl: the sequence has {ref.n_frames} frames; blocks of {frames} "
+                         f"frames need at least {frames + 2} (--frames)")
+    bench_cfg = EnvConfig(**{**vars(cfg), "term_pos": float("inf"), "term_rot": float("inf")})
     sim = BatchSim(mj, index, ref.fps, n=cfg.num_envs, threads=cfg.threads)
-    env = ResidualEnv(sim, ref, cfg)
+    env = ResidualEnv(sim, ref, bench_cfg)
     zeros = torch.zeros(cfg.num_envs, env.num_actions)
     env.step(zeros)
     raw_mj.opt.timestep = mj.opt.timestep           # as BatchSim set it
     steps = frames * cfg.num_envs * sim.substeps
-    vecs, raws, vec_cpu, raw_cpu = [], [], [], []
-
-    def raw() -> None:
-        wall, cpu = rollout_rate(raw_mj, ref, cfg, frames, sim.substeps, states, first)
-        raws.append(wall)
-        raw_cpu.append(cpu)
-
-    for b in range(blocks):
-        states, first = sim.state.copy(), env.frame.copy()
-        if b % 2:
-            raw()
+    rng = np.random.default_rng(0)
+    out: dict[str, list[float]] = {k: [] for k in ("vec", "vec_cpu", "raw", "raw_cpu", "held", "held_cpu")}
+    data = [mujoco.MjData(raw_mj) for _ in range(cfg.threads)]
+    for _ in range(blocks):
+        first = rng.integers(0, ref.n_frames - frames - 1, cfg.num_envs)
+        env._reset(np.arange(cfg.num_envs), first)
+        env._obs = env._observe()
+        states, warm = sim.state.copy(), sim.warmstart.copy()
+        sim.record_controls = []
         start, cpu = time.perf_counter(), time.process_time()
         for _ in range(frames):
             env.step(zeros)
-        vecs.append(steps / (time.perf_counter() - start))
-        vec_cpu.append(steps / (time.process_time() - cpu))
-        if not b % 2:
-            raw()
+        out["vec"].append(steps / (time.perf_counter() - start))
+        out["vec_cpu"].append(steps / (time.process_time() - cpu))
+        control = np.ascontiguousarray(np.concatenate(sim.record_controls, axis=1))
+        sim.record_controls = None
+        held = held_reference(ref, first, frames, sim.substeps)
+        for key, ctl, ws in (("raw", control, warm), ("held", held, None)):
+            wall, cpu_rate = rollout_rate(raw_mj, data, states, ctl, ws)
+            out[key].append(wall)
+            out[key + "_cpu"].append(cpu_rate)
     sim.close()
-    return vecs, raws, sim.substeps, vec_cpu, raw_cpu
+    return out
 
 
 def warp_rate(mj, index, ref, cfg: EnvConfig, worlds: int, frames: int) -> dict:
@@ -126,24 +143,29 @@ def warp_rate(mj, index, ref, cfg: EnvConfig, worlds: int, frames: int) -> dict:
             "warp_physics_steps_per_s": round(frames * worlds * sim.substeps / dt, 1)}
 
 
-def rollout_rate(mj, ref, cfg: EnvConfig, frames: int, substeps: int, states: np.ndarray,
-                 first: np.ndarray) -> tuple[float, float]:
-    """Raw `mujoco.rollout` of `mj` (the scene without read-out sensors) from the same states
-    through the same reference targets: physics steps per second of wall and of CPU time."""
-    if mj.nsensordata:
-        raise ValueError("bench_rl: the raw rollout's model should have no sensors")
+def held_reference(ref, first: np.ndarray, frames: int, substeps: int) -> np.ndarray:
+    """Substep controls (n, frames · substeps, ncontrol) of the reference from frames `first`
+    on, the wrist target held per frame (no interpolation, no lead)."""
     from scipy.spatial.transform import Rotation
 
-    data = [mujoco.MjData(mj) for _ in range(cfg.threads)]
     k = np.minimum(first[:, None] + 1 + np.arange(frames)[None], ref.n_frames - 1)       # (n, frames)
     quat = Rotation.from_matrix(ref.wrist_rot.reshape(-1, 3, 3)).as_quat()[:, [3, 0, 1, 2]]
     per_frame = np.concatenate([ref.ctrl[k], ref.wrist_transl[k], quat[k]], axis=2)
-    control = np.repeat(per_frame, substeps, axis=1)
+    return np.ascontiguousarray(np.repeat(per_frame, substeps, axis=1))
+
+
+def rollout_rate(mj, data, states: np.ndarray, control: np.ndarray, warmstart: np.ndarray | None
+                 ) -> tuple[float, float]:
+    """Raw `mujoco.rollout` of `mj` (the scene without read-out sensors) from `states` through
+    `control` (n, nstep, ncontrol): physics steps per second of wall and of CPU time."""
+    if mj.nsensordata:
+        raise ValueError("bench_rl: the raw rollout's model should have no sensors")
     st = mujoco.mjtState
     spec = st.mjSTATE_CTRL | st.mjSTATE_MOCAP_POS | st.mjSTATE_MOCAP_QUAT
-    mj_rollout.rollout(mj, data, states, control[:, :10], control_spec=spec, persistent_pool=True)
+    kw = {} if warmstart is None else {"initial_warmstart": warmstart}
+    mj_rollout.rollout(mj, data, states, control[:, :10], control_spec=spec, persistent_pool=True, **kw)
     start, cpu = time.perf_counter(), time.process_time()
-    mj_rollout.rollout(mj, data, states, control, control_spec=spec, persistent_pool=True)
+    mj_rollout.rollout(mj, data, states, control, control_spec=spec, persistent_pool=True, **kw)
     dt, dcpu = time.perf_counter() - start, time.process_time() - cpu
     return control.shape[0] * control.shape[1] / dt, control.shape[0] * control.shape[1] / dcpu
 
@@ -166,20 +188,23 @@ def main() -> None:
     env_cfg = EnvConfig(**params["sim"]["env"])
     ref = make_reference(traj, index, track.object.poses)
     load = [round(x, 2) for x in os.getloadavg()]
-    vecs, raws, substeps, vec_cpu, raw_cpu = paired_rates(mj, raw_mj, index, ref, env_cfg, args.frames,
-                                                          args.repeats)
-    vec, raw = float(np.median(vecs)), float(np.median(raws))
+    r = paired_rates(mj, raw_mj, index, ref, env_cfg, args.frames, args.repeats)
+    med = {k: float(np.median(v)) for k, v in r.items()}
+    substeps = int(round(1.0 / (ref.fps * mj.opt.timestep)))
     result = {"seq": str(args.seq) if args.seq else "synth3_dev/seq_0000 (seed 111, generated)",
               "num_envs": env_cfg.num_envs, "threads": env_cfg.threads,
               "substeps_per_frame": substeps, "timestep_s": float(mj.opt.timestep),
-              "vecenv_physics_steps_per_s": round(vec, 1), "rollout_physics_steps_per_s": round(raw, 1),
-              "vecenv_vs_rollout": round(vec / raw, 3), "goal_vecenv_vs_rollout": 0.7,
-              "vecenv_vs_rollout_each": [round(a / b, 3) for a, b in zip(vecs, raws, strict=True)],
-              "vecenv_vs_rollout_median_of_pairs": round(float(np.median(np.divide(vecs, raws))), 3),
+              "vecenv_physics_steps_per_s": round(med["vec"], 1),
+              "rollout_physics_steps_per_s": round(med["raw"], 1),
+              "vecenv_vs_rollout": round(med["vec"] / med["raw"], 3), "goal_vecenv_vs_rollout": 0.7,
+              "vecenv_vs_rollout_each": [round(a / b, 3) for a, b in zip(r["vec"], r["raw"], strict=True)],
+              "vecenv_vs_rollout_median_of_pairs": round(float(np.median(np.divide(r["vec"], r["raw"]))), 3),
+              "cpu_time_vecenv_vs_rollout": round(med["vec_cpu"] / med["raw_cpu"], 3),
+              "held_reference_rollout_physics_steps_per_s": round(med["held"], 1),
+              "vecenv_vs_held_reference_rollout": round(med["vec"] / med["held"], 3),
               "frames_per_block": args.frames, "blocks": args.repeats,
-              "cpu_time_vecenv_vs_rollout": round(float(np.median(vec_cpu) / np.median(raw_cpu)), 3),
-              "vecenv_physics_steps_per_s_each": [round(a, 1) for a in vecs],
-              "rollout_physics_steps_per_s_each": [round(b, 1) for b in raws],
+              "vecenv_physics_steps_per_s_each": [round(a, 1) for a in r["vec"]],
+              "rollout_physics_steps_per_s_each": [round(b, 1) for b in r["raw"]],
               "machine": {"cpus": os.cpu_count(), "load_average_1_5_15_min_before": load,
                           "load_average_1_5_15_min_after": [round(x, 2) for x in os.getloadavg()]}}
     if args.warp:

@@ -234,3 +234,57 @@ def test_rollout_stepper_carries_the_solver_warm_start(hand):
     assert np.array_equal(sim.warmstart[0], warm)
     sim.step(ref.ctrl[13][None], ref.wrist_rot[13][None], ref.wrist_transl[13][None])
     assert np.array_equal(sim.state[0], after)    # the same step again, bit for bit
+
+
+def test_quat_log_is_scipys_rotation_vector_of_the_relative_rotation():
+    """The observation's pose errors, log(q_ref⁻¹ ⊗ q), equal scipy's rotation vector of
+    R_refᵀ R, near the identity, in general and near half a turn."""
+    from scipy.spatial.transform import Rotation
+
+    from c2dex_flow.sim.batch import quat_conj, quat_log, quat_mul, quats_of
+
+    rng = np.random.default_rng(0)
+    ref = Rotation.random(300, random_state=1)
+    axes = rng.normal(size=(300, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.concatenate([rng.uniform(0, 1e-7, 100), rng.uniform(0, np.pi, 100),
+                             np.pi - rng.uniform(0, 1e-6, 100)])
+    other = Rotation.from_rotvec(axes * angles[:, None]) * ref     # applied in the world frame
+    want = Rotation.from_matrix(np.einsum("nji,njk->nik", ref.as_matrix(), other.as_matrix())).as_rotvec()
+    got = quat_log(quat_mul(quat_conj(quats_of(ref.as_matrix())), quats_of(other.as_matrix())))
+    flip = np.linalg.norm(want, axis=1) > np.pi - 1e-5              # ±π about the same axis: both right
+    assert np.allclose(got[~flip], want[~flip], atol=1e-9)
+    assert np.allclose(np.abs(got[flip]), np.abs(want[flip]), atol=1e-5)
+    assert np.allclose(np.linalg.norm(got, axis=1), angles, atol=1e-8)
+
+
+def test_observation_pose_errors_follow_the_simulated_poses(hand):
+    """The VecEnv's wrist and object rotation errors are the rotation vectors of R_refᵀ R of
+    the simulated poses (`BatchSim.wrist_pose`, `object_pose`), for generic reference and
+    simulated orientations; a diverged object reads 0."""
+    import dataclasses
+
+    from scipy.spatial.transform import Rotation
+
+    traj, obj, g = palm_carry(hand, T=30)
+    sim, index = _sim(hand, obj, g, n=3)
+    ref = make_reference(traj, index, obj)
+    T = ref.n_frames
+    ref = dataclasses.replace(ref, wrist_rot=Rotation.random(T, random_state=2).as_matrix(),
+                              obj_rot=Rotation.random(T, random_state=3).as_matrix())
+    env = ResidualEnv(sim, ref, EnvConfig(num_envs=3, threads=1))
+    env.frame[:] = [4, 11, 20]
+    for adr, seed in ((index.base_qpos, 4), (index.object_qpos, 5)):   # generic simulated poses
+        quat = Rotation.random(3, random_state=seed).as_quat()[:, [3, 0, 1, 2]]
+        sim.state[:, 1 + adr + 3:1 + adr + 7] = quat
+    sim._cache.clear()
+    obs = env._observe().numpy()
+    nu = sim.model.nu
+    w_at, o_at = 1 + 2 * nu + 3, 1 + 2 * nu + 3 + 3 + 9
+    pairs = ((w_at, sim.wrist_pose(), ref.wrist_rot), (o_at, sim.object_pose(), ref.obj_rot))
+    for at, (rot, _), ref_rot in pairs:
+        want = Rotation.from_matrix(np.einsum("nji,njk->nik", ref_rot[env.frame], rot)).as_rotvec()
+        assert np.allclose(obs[:, at:at + 3], want, atol=1e-6)
+    sim.diverged[1] = True
+    sim._cache.clear()
+    assert np.array_equal(env._observe().numpy()[1, o_at:o_at + 3], np.zeros(3))

@@ -130,18 +130,34 @@ def rotation_of(R: np.ndarray) -> Rotation:
     return Rotation.from_matrix(R, assume_valid=True)
 
 
-def _quats(R: np.ndarray) -> np.ndarray:
+def quats_of(R: np.ndarray) -> np.ndarray:
     """(…, 3, 3) → (…, 4) wxyz."""
     xyzw = rotation_of(R.reshape(-1, 3, 3)).as_quat()
     return xyzw[:, [3, 0, 1, 2]].reshape(*R.shape[:-2], 4)
 
 
-def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of wxyz quaternions (…, 4), broadcast."""
     aw, ax, ay, az = np.moveaxis(a, -1, 0)
     bw, bx, by, bz = np.moveaxis(b, -1, 0)
     return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
                      aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def quat_conj(q: np.ndarray) -> np.ndarray:
+    """The inverse of unit wxyz quaternions (…, 4)."""
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def quat_log(q: np.ndarray) -> np.ndarray:
+    """Rotation vectors (…, 3) of unit wxyz quaternions (…, 4), the short way round (angle in
+    [0, π]); without scipy's per-call checks, for the per-step observations."""
+    q = np.where(q[..., :1] < 0, -q, q)
+    v = q[..., 1:]
+    nv = np.sqrt(np.einsum("...i,...i->...", v, v))
+    angle = 2.0 * np.arctan2(nv, q[..., 0])
+    scale = np.divide(angle, nv, out=np.full_like(nv, 2.0), where=nv > 1e-12)  # 2 v near identity
+    return v * scale[..., None]
 
 
 def _mats(q: np.ndarray) -> np.ndarray:
@@ -250,14 +266,13 @@ class BatchSim:
         self._ref_states: tuple[Reference, tuple[np.ndarray, ...]] | None = None
         self._rollout_pool = None
         self._thread_datas: list[mujoco.MjData] = []
-        self._fwd_pool = None
+        # a list here receives each frame's substep controls (n, substeps, ncontrol) of the
+        # rollout stepper: what a raw `mujoco.rollout` of the same motion is given (benchmarks)
+        self.record_controls: list[np.ndarray] | None = None
         if stepper == "rollout":
             pooled = self.threads > 1
             self._rollout_pool = rollout.Rollout(nthread=self.threads if pooled else 0)
             self._thread_datas = [mujoco.MjData(model) for _ in range(self.threads if pooled else 1)]
-            # the one-step forward pass runs in the calling thread: no second pool round trip
-            self._fwd_pool = rollout.Rollout(nthread=0) if pooled else self._rollout_pool
-            self._fwd_datas = [mujoco.MjData(model)] if pooled else self._thread_datas
         self._warp = None
         if stepper == "warp":
             from .warp_stepper import WarpStepper
@@ -288,9 +303,9 @@ class BatchSim:
         if self._pool is not None:
             self._pool.shutdown()
             self._pool = None
-        for pool in {id(p): p for p in (self._rollout_pool, self._fwd_pool) if p is not None}.values():
-            pool.close()
-        self._rollout_pool = self._fwd_pool = None
+        if self._rollout_pool is not None:
+            self._rollout_pool.close()
+        self._rollout_pool = None
 
     # ------------------------------------------------------------------ state
     def _reference_states(self, ref: Reference) -> tuple[np.ndarray, ...]:
@@ -305,7 +320,7 @@ class BatchSim:
         obj_rot, obj_transl = ref.obj_rot.copy(), ref.obj_transl.copy()
         if ref.start is not None:                   # frame 0: the object's true initial pose
             obj_rot[0], obj_transl[0] = ref.start[:3, :3], ref.start[:3, 3]
-        wrist_q, obj_q = _quats(ref.wrist_rot), _quats(obj_rot)
+        wrist_q, obj_q = quats_of(ref.wrist_rot), quats_of(obj_rot)
         k1 = np.minimum(ks + 1, T - 1)
         rel = np.stack([ref.obj_rot[k].T @ ref.obj_rot[j] for k, j in zip(ks, k1, strict=True)])
         spin = rotation_of(rel).as_rotvec() * ref.fps
@@ -399,13 +414,13 @@ class BatchSim:
         lead = self.weld_lag * fps                               # the lag in frames
         pos = pos + lead * (mpos - self._mocap_pos)[:, None]
         # the frame's rotation in the world frame, q1 ⊗ q0⁻¹, scaled by the lead: (n, 4)
-        rel = _qmul(q1[:, 0], self._mocap_quat * np.array([1.0, -1.0, -1.0, -1.0]))
+        rel = quat_mul(q1[:, 0], quat_conj(self._mocap_quat))
         rel *= np.where(rel[:, :1] < 0, -1.0, 1.0)                 # the short way round
         half = np.arctan2(np.linalg.norm(rel[:, 1:], axis=1), rel[:, 0])   # half the frame's angle
         axis = np.divide(rel[:, 1:], np.sin(half)[:, None], out=np.zeros_like(rel[:, 1:]),
                          where=np.abs(np.sin(half))[:, None] > 1e-12)
         ahead = np.concatenate([np.cos(lead * half)[:, None], np.sin(lead * half)[:, None] * axis], axis=1)
-        return pos, _qmul(ahead[:, None], quat)
+        return pos, quat_mul(ahead[:, None], quat)
 
     def _run(self, envs, ctrl, path_pos, path_quat) -> None:
         m = self.model
@@ -432,8 +447,9 @@ class BatchSim:
               sensors: bool) -> tuple[np.ndarray, np.ndarray | None]:
         """`mujoco.rollout` of `nstep` steps from `init` (k, nstate) and the solver's warm start
         (k, nv) with `control` (k, nstep, ncontrol), or (k, ncontrol) held constant: (states
-        (k, nstep, nstate), sensordata or None). With sensors (the one-step forward pass) in
-        the calling thread, else on the sim's thread pool."""
+        (k, nstep, nstate), sensordata or None), on the sim's thread pool (also the one-step
+        forward pass with sensors: 16 copies' pass takes 0.7 ms there, 1.1 ms in the calling
+        thread)."""
         m = self.model
         k = len(init)
         if control.ndim == 2:
@@ -445,11 +461,10 @@ class BatchSim:
         flag = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
         m.opt.disableflags = (prev & ~flag) if sensors else (prev | flag)
         try:
-            pool, datas = (self._fwd_pool, self._fwd_datas) if sensors else (self._rollout_pool,
-                                                                               self._thread_datas)
-            pool.rollout([m] * k, datas, np.ascontiguousarray(init), control, control_spec=self._cspec,
-                         skip_checks=True, nstep=nstep, initial_warmstart=np.ascontiguousarray(warmstart),
-                         state=state, sensordata=sens)
+            self._rollout_pool.rollout([m] * k, self._thread_datas, np.ascontiguousarray(init), control,
+                                       control_spec=self._cspec, skip_checks=True, nstep=nstep,
+                                       initial_warmstart=np.ascontiguousarray(warmstart),
+                                       state=state, sensordata=sens)
         finally:
             m.opt.disableflags = prev
         return state, sens
@@ -460,6 +475,8 @@ class BatchSim:
         control = np.concatenate([ctrl, mpos, mquat], axis=1)          # where the frame ends
         S = self.substeps
         path = np.concatenate([np.repeat(ctrl[:, None], S, axis=1), path_pos, path_quat], axis=2)
+        if self.record_controls is not None:
+            self.record_controls.append(path)
         state, _ = self._roll(init, self.warmstart, path, S, sensors=False)
         nq, nv = m.nq, m.nv
         times = np.concatenate([init[:, :1], state[:, :, 0]], axis=1)
@@ -568,7 +585,7 @@ class BatchSim:
         """One trajectory frame for every copy: servo targets (n, nu), wrist targets (n, 3, 3)
         and (n, 3)."""
         ctrl = np.asarray(ctrl, np.float64)
-        mquat = _quats(np.asarray(wrist_rot, np.float64))
+        mquat = quats_of(np.asarray(wrist_rot, np.float64))
         mpos = np.asarray(wrist_transl, np.float64)
         path_pos, path_quat = self.wrist_path(mpos, mquat)
         if self.stepper == "rollout":
@@ -595,11 +612,23 @@ class BatchSim:
     def _qpos(self, a: int, k: int) -> np.ndarray:
         return self.state[:, 1 + a:1 + a + k]
 
+    def object_quat(self) -> np.ndarray:
+        """(n, 4) wxyz: the object's unit orientation quaternion (identity where diverged or
+        not finite)."""
+        def compute():
+            q = _safe_quat(self._qpos(self.index.object_qpos + 3, 4))
+            q[self.diverged] = [1.0, 0.0, 0.0, 0.0]
+            return (q,)
+        return self._cached("object_quat", compute)[0]
+
+    def wrist_quat(self) -> np.ndarray:
+        """(n, 4) wxyz: the hand base's unit orientation quaternion."""
+        return self._cached("wrist_quat", lambda: (_safe_quat(self._qpos(self.index.base_qpos + 3, 4)),))[0]
+
     def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """(n, 3, 3), (n, 3): object → world of every copy (NaN where diverged)."""
         def compute():
-            q = self._qpos(self.index.object_qpos, 7)
-            rot, t = _mats(_safe_quat(q[:, 3:])), q[:, :3].copy()
+            rot, t = _mats(self.object_quat()), self._qpos(self.index.object_qpos, 3).copy()
             rot[self.diverged], t[self.diverged] = np.nan, np.nan
             return rot, t
         return self._cached("object_pose", compute)
@@ -611,8 +640,7 @@ class BatchSim:
 
     def wrist_pose(self) -> tuple[np.ndarray, np.ndarray]:
         def compute():
-            q = self._qpos(self.index.base_qpos, 7)
-            return _mats(_safe_quat(q[:, 3:])), q[:, :3].copy()
+            return _mats(self.wrist_quat()), self._qpos(self.index.base_qpos, 3).copy()
         return self._cached("wrist_pose", compute)
 
     def joints(self) -> np.ndarray:

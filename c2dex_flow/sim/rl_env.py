@@ -36,7 +36,7 @@ except ImportError:  # rsl-rl-lib (with tensordict) is the `rl` extra; replay wo
     VecEnv = object  # type: ignore[misc,assignment]
     TensorDict = None  # type: ignore[misc,assignment]
 
-from .batch import BatchSim, Reference, rotation_of
+from .batch import BatchSim, Reference, quat_conj, quat_log, quat_mul, quats_of
 
 TIP_WEIGHTS = np.array([0.9, 0.8, 0.75, 0.6, 0.6])
 TIP_KERNELS = np.array([100.0, 90.0, 80.0, 60.0, 60.0])
@@ -100,6 +100,9 @@ class ResidualEnv(VecEnv):
         self.rng = np.random.default_rng(cfg.seed)
         self.lo, self.hi = (sim.model.actuator_ctrlrange[:, i].copy() for i in (0, 1))
         self.ref_tips = reference_tips(sim, ref)
+        # the reference orientations' inverses, for the pose errors of the observation
+        self._wrist_q_inv = quat_conj(quats_of(ref.wrist_rot))
+        self._obj_q_inv = quat_conj(quats_of(ref.obj_rot))
         self.weight = max(sim.index.mass * float(np.linalg.norm(sim.model.opt.gravity)), 1e-6)
         self.frame = np.zeros(self.num_envs, int)
         self.residual_rsi = True
@@ -185,13 +188,14 @@ class ResidualEnv(VecEnv):
         k, ref, sim = self.frame, self.ref, self.sim
         kn = np.minimum(k + 1, ref.n_frames - 1)
         q = sim.joints()
-        orot, otr = sim.object_pose()
-        wrot, wtr = sim.wrist_pose()
+        otr = sim.object_pose()[1]
+        wtr = sim.wrist_pose()[1]
         vel = sim.object_velocity()
         rel_tips = (sim.tips() - otr[:, None]).reshape(self.num_envs, -1)
-        w_rotvec = rotation_of(np.einsum("nji,njk->nik", ref.wrist_rot[k], wrot)).as_rotvec()
-        o_rel = np.einsum("nji,njk->nik", ref.obj_rot[k], np.nan_to_num(orot))
-        o_rotvec = rotation_of(o_rel + 1e-12 * np.eye(3)).as_rotvec()
+        # R_refᵀ R as quaternions, q_ref⁻¹ ⊗ q; a diverged object reads 0
+        w_rotvec = quat_log(quat_mul(self._wrist_q_inv[k], sim.wrist_quat()))
+        o_rotvec = quat_log(quat_mul(self._obj_q_inv[k], sim.object_quat()))
+        o_rotvec[sim.diverged] = 0.0
         parts = [(k / (ref.n_frames - 1))[:, None], q - ref.ctrl[k], ref.ctrl[kn] - q,
                  10 * (wtr - ref.wrist_transl[k]), w_rotvec, 10 * (otr - wtr),
                  10 * (otr - ref.obj_transl[k]), 10 * (ref.obj_transl[kn] - otr), o_rotvec,
