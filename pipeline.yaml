@@ -136,6 +136,8 @@ params:
       n_object_points: 100
       use_lap: true        # false: "w/o Lap"
       use_contact: true    # false: "w/o CPL"
+      lambda_palm: 0.0     # for execution (issue 20; off in the paper): the palm pad on the human palm's
+      palm_surface: false  # stable contacts; and, in those frames, the active fingers onto the surface
     # for execution (issue 20; c2dex_flow/retarget/opposition.py): the thumb's target moved where it
     # opposes the other active pads, when the human's targets score an opposition above `above`
     oppose: {enabled: false, above: 1.2, weight: 0.5, lead: 10, clearance: 0.01}
@@ -175,6 +177,9 @@ variants:
   # thumb's targets moved to oppose the other pads, and the hand opens 2 cm off the surface for
   # 8 frames before each grasp onset ---
   oppose: {retarget.oppose.enabled: true, sim.grip.approach_frames: 8, sim.grip.clearance: 0.02}
+  # issue 20, not adopted (docs/sim.md "The palm on the object"): the robot's palm pad on the human
+  # palm's stable contacts, the active fingers of those frames onto the surface
+  palm: {retarget.solve.lambda_palm: 200000.0, retarget.solve.palm_surface: true}
   # --- issue 23: the object's pose shares the HOI solve's correction (hoi/solve.py) ---
   refine_obj: {hoi.refine_object: true}
 

@@ -182,6 +182,46 @@ def test_finger_targets_average_per_finger_and_frame():
     assert np.allclose(target[0, 0], pts[:2].mean(0)) and np.allclose(target[2, 4], pts[4])
 
 
+def test_palm_targets_average_the_palm_vertices_per_frame():
+    from c2dex_flow.retarget.contacts import palm_targets
+
+    vertex_finger = np.array([0, -1, 1, -1])
+    frame = np.array([0, 0, 1, 2, 2])
+    vertex = np.array([1, 3, 0, 2, 1])
+    pts = np.arange(15, dtype=float).reshape(5, 3)
+    active, target = palm_targets(frame, vertex, pts, vertex_finger, 4)
+    assert active.tolist() == [True, False, True, False]
+    assert np.allclose(target[0], pts[:2].mean(0)) and np.allclose(target[2], pts[4])
+    assert not target[[1, 3]].any()
+
+
+def test_the_palm_term_brings_the_palm_pad_to_its_target(box):
+    """With `lambda_palm` the solve moves the robot's palm pad onto the human palm's target
+    (4 cm off at the start); without it the palm stays where the keypoints put it."""
+    hand = load_robot_hand("inspire")
+    q, kp = _motion(hand, T=6)
+    T = len(q)
+    init = retarget_init(hand, kp, InitConfig(stride=3))
+    palm = hand.pad_names.index("palm")
+
+    def palm_world(traj):
+        local = hand.pads(torch.as_tensor(traj.q, dtype=torch.float32)).positions[:, palm].double().numpy()
+        return np.einsum("tij,tj->ti", traj.wrist_rot, local) + traj.wrist_transl
+
+    target = palm_world(init) + np.array([0.0, 0.04, 0.0])
+    poses = np.tile(np.eye(4), (T, 1, 1))
+    poses[:, :3, 3] = [1.0, 0.0, 0.0]                  # the object far away: no contact, no penetration
+    inputs = RetargetInputs(kp, box, poses, np.zeros((T, 5), bool), np.zeros((T, 5, 3)),
+                            palm_active=np.ones(T, bool), palm_targets=target)
+
+    def palm_error(cfg):
+        out = retarget_solve(hand, init, inputs, cfg)
+        return float(np.linalg.norm(palm_world(out) - target, axis=1).max())
+
+    assert palm_error(SolveConfig(iterations=200)) > 0.035
+    assert palm_error(SolveConfig(iterations=200, lambda_palm=2e5)) < 0.01
+
+
 # ---------------------------------------------------------------- one path for every hand
 @pytest.mark.parametrize("name", list(HANDS))
 def test_every_hand_goes_through_init_solve_and_parquet(name, box, tmp_path):
@@ -393,11 +433,14 @@ def test_flat_adam_takes_torch_adams_steps():
             ((x - target) ** 4).sum().backward()
             opt.step()
         sched.step()
-    assert float((a - b).abs().max()) < 1e-12
-    assert float((a - target).abs().mean()) < float(target.abs().mean())
+    assert float((a - b).detach().abs().max()) < 1e-12
+    assert float((a - target).detach().abs().mean()) < float(target.abs().mean())
 
 
-def test_fused_loss_equals_the_weighted_terms(box):
+@pytest.mark.parametrize("palm", [False, True])
+def test_fused_loss_equals_the_weighted_terms(box, palm):
+    """The iterations' fused loss and its gradient equal the plain weighted terms, also with
+    the palm pad's targets and the fingers asked onto the surface in palm frames (palm)."""
     hand = load_robot_hand("inspire", dtype=torch.float64)
     q, kp = _motion(hand, T=6)
     T = len(q)
@@ -405,8 +448,15 @@ def test_fused_loss_equals_the_weighted_terms(box):
     poses[:, :3, 3] = kp[:, 8] + np.array([0.0, 0.0, -0.015])  # index tip inside the box
     active = np.zeros((T, 5), bool)
     active[:, 1] = True
-    inputs = RetargetInputs(kp, box, poses, active, kp[:, [4, 8, 12, 16, 20]] + 0.003)
-    objective = RetargetObjective(hand, inputs, SolveConfig())
+    active[::2, 0] = palm
+    palm_active = np.arange(T) % 3 > 0 if palm else None
+    inputs = RetargetInputs(kp, box, poses, active, kp[:, [4, 8, 12, 16, 20]] + 0.003,
+                            palm_active=palm_active, palm_targets=kp[:, 0] + 0.02 if palm else None)
+    cfg = SolveConfig(lambda_palm=3e4, palm_surface=True) if palm else SolveConfig()
+    objective = RetargetObjective(hand, inputs, cfg)
+    if palm:   # the palm is one more pad; active fingers of palm frames moved to the surface term
+        assert len(objective.pad_index) == 6 and objective.surface_np.sum() == 4 + 2
+        assert (objective.active.numpy()[:, -1] == palm_active * 1.5).all()
     from c2dex_flow.hand.rotation import axis_angle_to_matrix
     from c2dex_flow.retarget.motion import ObjectFrameMotion
 
@@ -422,13 +472,14 @@ def test_fused_loss_equals_the_weighted_terms(box):
                 params.x.add_(torch.as_tensor(0.02 * rng.normal(size=params.x.shape)))
         params.x.grad = None
         total, terms = objective(*params())
-        assert all(float(terms[k]) > 0 for k in ("contact", "lap", "pene", "smooth"))
+        assert all(float(terms[k].detach()) > 0 for k in ("contact", "lap", "pene", "smooth"))
+        assert (float(terms["surface"].detach()) > 0) == palm
         total.backward()
         plain = params.x.grad.clone()
         params.x.grad = None
         fused = objective.loss(motion)
         fused.backward()
-        assert float(fused) == pytest.approx(float(total), rel=1e-10)
+        assert float(fused.detach()) == pytest.approx(float(total.detach()), rel=1e-10)
         assert torch.allclose(params.x.grad, plain, rtol=1e-8, atol=1e-10)
 
 

@@ -56,3 +56,9 @@ class SolveConfig:
     use_lap: bool = True          # False: "w/o Lap"
     use_contact: bool = True      # False: "w/o CPL"
     pad_weight: float = 1.0
+    # for execution (issue 20; off in the paper's method): the robot's palm pad pulled to the
+    # human palm's stable contacts with weight `lambda_palm`; with `palm_surface`, in those
+    # frames the active fingers' pads are asked onto the object's surface (φ = 0) instead of
+    # onto the human's points, so that the palm can close on the object
+    lambda_palm: float = 0.0
+    palm_surface: bool = False

@@ -41,6 +41,20 @@ def finger_targets(frame: np.ndarray, vertex: np.ndarray, target_world: np.ndarr
     return active, target
 
 
+def palm_targets(frame: np.ndarray, vertex: np.ndarray, target_world: np.ndarray,
+                 vertex_finger: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
+    """(active (T,) bool, target (T, 3)): per frame the mean target of the stable contacts of
+    vertices that belong to no finger (the palm), zeros where there is none."""
+    keep = vertex_finger[np.asarray(vertex, np.int64)] < 0
+    fr, pts = np.asarray(frame, np.int64)[keep], np.asarray(target_world)[keep]
+    total = np.zeros((n_frames, 3))
+    count = np.zeros(n_frames)
+    np.add.at(total, fr, pts)
+    np.add.at(count, fr, 1.0)
+    active = count > 0
+    return active, np.where(active[:, None], total / np.maximum(count, 1.0)[:, None], 0.0)
+
+
 def robot_pads(hand: RobotHand) -> np.ndarray:
     """(5,) index into `hand.pad_names` of each human finger's pad, −1 where there is none."""
     return np.array([hand.pad_names.index(f) if f in hand.pad_names else -1 for f in FINGERS])

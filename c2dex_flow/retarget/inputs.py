@@ -8,7 +8,7 @@ from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.hand.trajectory import trajectory_keypoints
 from c2dex_flow.io.hoi import HOITrack
 
-from .contacts import finger_targets, vertex_fingers
+from .contacts import finger_targets, palm_targets, vertex_fingers
 from .solve import RetargetInputs
 
 
@@ -22,6 +22,8 @@ def hoi_inputs(hand_model, track: HOITrack, targets: tuple[np.ndarray, np.ndarra
     frame, vertex, target = targets
     active, target_f = finger_targets(frame, vertex, np.asarray(target).reshape(-1, 3), fingers,
                                       track.n_frames)
+    palm_active, palm_target = palm_targets(frame, vertex, np.asarray(target).reshape(-1, 3), fingers,
+                                            track.n_frames)
     model = object_model or ObjectModel.from_trimesh(track.object.mesh, name=track.object.name)
     return RetargetInputs(keypoints, model, np.asarray(track.object.poses, np.float64), active,
-                          target_f, track.fps).check()
+                          target_f, track.fps, palm_active, palm_target).check()

@@ -66,6 +66,8 @@ class RetargetInputs:
     contact_active: np.ndarray    # (T, 5) bool, per human finger
     contact_targets: np.ndarray   # (T, 5, 3)
     fps: float = 30.0
+    palm_active: np.ndarray | None = None   # (T,) bool: the human palm has stable contacts
+    palm_targets: np.ndarray | None = None  # (T, 3) their mean target
 
     def check(self) -> RetargetInputs:
         T = len(self.human_keypoints)
@@ -73,6 +75,9 @@ class RetargetInputs:
                   "object_poses": (self.object_poses.shape, (T, 4, 4)),
                   "contact_active": (self.contact_active.shape, (T, 5)),
                   "contact_targets": (self.contact_targets.shape, (T, 5, 3))}
+        if self.palm_active is not None:
+            shapes.update({"palm_active": (self.palm_active.shape, (T,)),
+                           "palm_targets": (np.shape(self.palm_targets), (T, 3))})
         for name, (got, want) in shapes.items():
             if tuple(got) != want:
                 raise ValueError(f"RetargetInputs.{name} has shape {tuple(got)}, expected {want}")
@@ -96,10 +101,26 @@ class RetargetObjective(torch.nn.Module):
         pads = robot_pads(hand)
         with_pad = np.flatnonzero(pads >= 0)  # human fingers the robot has a pad for
         active = np.asarray(inputs.contact_active, bool) & (pads >= 0)[None]
-        self.register_buffer("pad_index", torch.as_tensor(pads[with_pad], dtype=torch.long))
-        self.register_buffer("active", torch.as_tensor(active[:, with_pad], dtype=dt))
+        pad_index, weight = pads[with_pad], active[:, with_pad].astype(np.float64)
         targets = _to_object(inputs.contact_targets[:, with_pad], inputs.object_poses)
+        palm = np.zeros(T, bool)
+        if config.lambda_palm > 0 and inputs.palm_active is not None and "palm" in hand.pad_names:
+            palm = np.asarray(inputs.palm_active, bool)
+        # surface: (frame, finger column) pads asked onto the surface instead of their targets
+        surface = weight.astype(bool) & palm[:, None] if config.palm_surface else np.zeros_like(weight, bool)
+        weight[surface] = 0.0
+        if palm.any():  # the palm pad as one more column, weighted λ_palm / λ_contact
+            pad_index = np.append(pad_index, hand.pad_names.index("palm"))
+            weight = np.concatenate([weight, palm[:, None] * (config.lambda_palm / config.lambda_contact)], 1)
+            palm_local = _to_object(inputs.palm_targets[:, None], inputs.object_poses)
+            targets = np.concatenate([targets, palm_local], 1)
+            surface = np.concatenate([surface, np.zeros((T, 1), bool)], 1)
+        self.register_buffer("pad_index", torch.as_tensor(pad_index, dtype=torch.long))
+        self.register_buffer("active", torch.as_tensor(weight, dtype=dt))
         self.register_buffer("targets", torch.as_tensor(targets, dtype=dt))
+        self.surface_np = surface
+        self.surface = torch.as_tensor(surface)
+        self.has_targets = bool((weight > 0).any())   # any pad (fingers or palm) with a target
         self.active_np = active
         # interaction mesh: mapped keypoints, then the posed canonical object points
         self.kp_index = torch.nonzero(hand.keypoint_mask).flatten()
@@ -143,7 +164,7 @@ class RetargetObjective(torch.nn.Module):
         cfg, n_pad, T = self.cfg, len(self.pad_index), self.T
         n_kp = len(self.kp_index)
         self.n_quad = n_pad + n_kp
-        contact = cfg.use_contact and bool(self.active_np.any())
+        contact = cfg.use_contact and self.has_targets
         if not contact and self.mesh is None:
             self.quad = self.quad_ref = None
             return
@@ -266,10 +287,14 @@ class RetargetObjective(torch.nn.Module):
         pad, kp, local = self.points_in_object(q, rot, transl)  # one FK for every point set
         out: dict[str, torch.Tensor] = {}
         zero = q.sum() * 0.0
-        if cfg.use_contact and self.active_np.any():
+        if cfg.use_contact and self.has_targets:
             out["contact"] = ((pad - self.targets).square().sum(-1) * self.active).sum() / T
         else:
             out["contact"] = zero
+        if cfg.use_contact and self.surface_np.any():
+            out["surface"] = self.model.sdf(pad[self.surface]).square().sum() / T
+        else:
+            out["surface"] = zero
         out["lap"] = self.mesh.loss(kp) if self.mesh is not None else zero
         radii = hand.sphere_radii.to(q.dtype)
         out["pene"] = self._pene(local.reshape(-1, 3)) / T
@@ -317,6 +342,11 @@ class RetargetObjective(torch.nn.Module):
             he = np.matmul(self.quad.numpy(), e)
             value += float(np.einsum("tmc,tmc->", e, he))
             grad[:, :, :n] = 2.0 * he.transpose(0, 2, 1)
+        if cfg.use_contact and self.surface_np.any():  # Σ φ(pad)², its gradient 2 φ ∇φ
+            t_idx, f_idx = np.nonzero(self.surface_np)
+            phi, g = self.model.sdf_grid.evaluate(np.ascontiguousarray(posed[t_idx, :, f_idx]))
+            value += cfg.lambda_contact * float(np.dot(phi, phi))
+            np.add.at(grad, (t_idx, slice(None), f_idx), (2.0 * cfg.lambda_contact * phi)[:, None] * g)
         centres = np.ascontiguousarray(posed[:, :, n:].transpose(0, 2, 1)).reshape(-1, 3)
         if refresh:
             self._refresh(torch.from_numpy(centres))
@@ -353,7 +383,8 @@ class RetargetObjective(torch.nn.Module):
                 ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
         t = self.terms(q, rot, transl)
         c = self.cfg
-        total = (c.lambda_contact * t["contact"] + c.lambda_lap * t["lap"] + c.lambda_pene * t["pene"]
+        total = (c.lambda_contact * (t["contact"] + t["surface"]) + c.lambda_lap * t["lap"]
+                 + c.lambda_pene * t["pene"]
                  + c.lambda_self * t["self"] + c.lambda_smooth * t["smooth"])
         return total, t
 
