@@ -104,8 +104,7 @@ def paired_rates(mj, raw_mj, index, ref, cfg: EnvConfig, frames: int, blocks: in
     data = [mujoco.MjData(raw_mj) for _ in range(cfg.threads)]
     for _ in range(blocks):
         first = rng.integers(0, ref.n_frames - frames - 1, cfg.num_envs)
-        env._reset(np.arange(cfg.num_envs), first)
-        env._obs = env._observe()
+        env.reset_to(first)
         states, warm = sim.state.copy(), sim.warmstart.copy()
         sim.record_controls = []
         start, cpu = time.perf_counter(), time.process_time()

@@ -288,3 +288,14 @@ def test_observation_pose_errors_follow_the_simulated_poses(hand):
     sim.diverged[1] = True
     sim._cache.clear()
     assert np.array_equal(env._observe().numpy()[1, o_at:o_at + 3], np.zeros(3))
+
+
+def test_reset_to_puts_each_copy_at_its_own_frame(hand):
+    traj, obj, g = palm_carry(hand, T=30)
+    sim, index = _sim(hand, obj, g, n=3)
+    env = ResidualEnv(sim, make_reference(traj, index, obj), EnvConfig(num_envs=3, threads=1))
+    env.reset_to(np.array([3, 12, 20]))
+    assert env.frame.tolist() == [3, 12, 20]
+    assert np.allclose(sim.wrist_pose()[1], env.ref.wrist_transl[[3, 12, 20]])
+    env.reset_to(5)
+    assert env.frame.tolist() == [5, 5, 5]

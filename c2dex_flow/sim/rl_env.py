@@ -121,9 +121,11 @@ class ResidualEnv(VecEnv):
         self.frame[envs] = frames
         self.episode_length_buf[torch.as_tensor(envs)] = 0
 
-    def reset_to(self, frame: int = 0) -> TensorDict:
-        """Every copy to the reference state of `frame` (the deterministic final rollout)."""
-        self._reset(np.arange(self.num_envs), np.full(self.num_envs, frame))
+    def reset_to(self, frame: int | np.ndarray = 0) -> TensorDict:
+        """Every copy to the reference state of `frame` (the deterministic final rollout), or
+        copy i to `frame[i]` (num_envs,)."""
+        frames = np.broadcast_to(np.asarray(frame, int), (self.num_envs,)).copy()
+        self._reset(np.arange(self.num_envs), frames)
         self._obs = self._observe()
         return self.get_observations()
 
