@@ -113,6 +113,7 @@ def test_the_oracle_lifts_and_carries_a_generated_pick_and_carry(tmp_path):
     assert oracle["lifted"] == 1.0 and oracle["carried_pct"] > 80.0 and oracle["success_relaxed"] == 1.0
     assert oracle["peak_rise_m"] > 0.8 * oracle["true_peak_rise_m"]
     assert oracle["pre_grasp_shift_cm"] < 0.5                      # the approach did not knock it
+    assert 0 < oracle["wrist_track_mm"] < 3.0 and 0 < oracle["wrist_track_deg"] < 3.0   # the wrist follows
     assert info["static_exec"]["success_relaxed"] == 0.0
 
 
