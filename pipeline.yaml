@@ -471,4 +471,4 @@ checks:
         sim: {kp_arm: {above: 0}, kd_arm: {above: 0}, kp_wrist: {above: 0}, kd_wrist: {above: 0},
               kp_waist: {above: 0}, kd_waist: {above: 0}}}
   report: {contact_radius: {above: 0}}
-  retarget: {method: {choices: [c2dex, anyteleop, dexpilot, geort]}}
+  retarget: {method: {choices: [c2dex, anyteleop, dexpilot, geort]}, solve: {lambda_palm: {min: 0}}}

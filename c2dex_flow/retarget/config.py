@@ -62,3 +62,8 @@ class SolveConfig:
     # onto the human's points, so that the palm can close on the object
     lambda_palm: float = 0.0
     palm_surface: bool = False
+
+    def __post_init__(self) -> None:
+        if self.palm_surface and self.lambda_palm <= 0:
+            raise ValueError("retarget.solve.palm_surface needs lambda_palm > 0 (the palm frames are "
+                             f"where the palm pad has targets), got lambda_palm={self.lambda_palm}")
