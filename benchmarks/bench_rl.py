@@ -77,13 +77,14 @@ def _setup(seq: Path):
 
 
 def paired_rates(mj, raw_mj, index, ref, cfg: EnvConfig, frames: int, blocks: int
-                 ) -> dict[str, list[float]]:
-    """Per block of `frames` env steps (physics steps per second of wall and of this process's
-    CPU time): the VecEnv (`vec`, `vec_cpu`); a raw `mujoco.rollout` of exactly the motion the
-    VecEnv's copies just ran — one call from the block's start states and warm starts through
-    the substep controls the env produced (`BatchSim.record_controls`: servo targets, the
-    tracked wrist path) — run just after it (`raw`, `raw_cpu`); and the raw rollout of the
-    reference with the wrist target held per frame, the denominator used before 2026-12-24
+                 ) -> tuple[dict[str, list[float]], int]:
+    """(rates, the sim's substeps per frame). Per block of `frames` env steps (physics steps per
+    second of wall and of this process's CPU time): the VecEnv (`vec`, `vec_cpu`); a raw
+    `mujoco.rollout` of exactly the motion the VecEnv's copies just ran — one call from the
+    block's start states and warm starts through the substep controls the env produced
+    (`BatchSim.record_controls`: servo targets, the tracked wrist path) — run just after it
+    (`raw`, `raw_cpu`); and the raw rollout of the reference with the wrist target held per
+    frame, the denominator used before 2026-12-24
     (`held`, `held_cpu`: other physics, see docs/sim.md).
 
     Each block starts every copy at its own random reference frame (a reset, as the env's
@@ -120,7 +121,7 @@ def paired_rates(mj, raw_mj, index, ref, cfg: EnvConfig, frames: int, blocks: in
             out[key].append(wall)
             out[key + "_cpu"].append(cpu_rate)
     sim.close()
-    return out
+    return out, sim.substeps
 
 
 def warp_rate(mj, index, ref, cfg: EnvConfig, worlds: int, frames: int) -> dict:
@@ -187,9 +188,8 @@ def main() -> None:
     env_cfg = EnvConfig(**params["sim"]["env"])
     ref = make_reference(traj, index, track.object.poses)
     load = [round(x, 2) for x in os.getloadavg()]
-    r = paired_rates(mj, raw_mj, index, ref, env_cfg, args.frames, args.repeats)
+    r, substeps = paired_rates(mj, raw_mj, index, ref, env_cfg, args.frames, args.repeats)
     med = {k: float(np.median(v)) for k, v in r.items()}
-    substeps = int(round(1.0 / (ref.fps * mj.opt.timestep)))
     result = {"seq": str(args.seq) if args.seq else "synth3_dev/seq_0000 (seed 111, generated)",
               "num_envs": env_cfg.num_envs, "threads": env_cfg.threads,
               "substeps_per_frame": substeps, "timestep_s": float(mj.opt.timestep),

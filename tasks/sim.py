@@ -147,12 +147,13 @@ def _replay(ctx, oracle: bool) -> None:
     # what was sent: the method's output for a position-controlled hand (`c2dex export --stage commanded`)
     write_commands(ctx.out, Commands(ref.ctrl, ref.wrist_rot, ref.wrist_transl, follow[:, :3, :3],
                                      follow[:, :3, 3], gripping, list(index.ctrl_joints)))
-    held = truth[1]
-    if held.any():  # diagnosis: how far the simulated wrist yields from its command while held
-        ctx.out.info["wrist_track_mm"] = round(1000 * float(np.nanmedian(
-            translation_error(ex.wrist_transl, ref.wrist_transl)[held])), 2)
-        ctx.out.info["wrist_track_deg"] = round(float(np.degrees(np.nanmedian(
-            rotation_angle(ex.wrist_rot, ref.wrist_rot)[held]))), 2)
+    # diagnosis: how far the simulated wrist yields from its command while held (finite frames:
+    # none after a divergence)
+    dist = translation_error(ex.wrist_transl, ref.wrist_transl)[truth[1]]
+    angle = rotation_angle(ex.wrist_rot, ref.wrist_rot)[truth[1]]
+    if np.isfinite(dist).any():
+        ctx.out.info["wrist_track_mm"] = round(1000 * float(np.nanmedian(dist)), 2)
+        ctx.out.info["wrist_track_deg"] = round(float(np.degrees(np.nanmedian(angle))), 2)
     _finish(ctx, ex, truth, "replay", "oracle" if oracle else traj.method)
 
 

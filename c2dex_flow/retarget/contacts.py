@@ -25,34 +25,35 @@ def vertex_fingers(skinning_weights: np.ndarray) -> np.ndarray:
     return lookup[dominant]
 
 
+def _group_means(frame: np.ndarray, group: np.ndarray, pts: np.ndarray, n_frames: int, n_groups: int
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(active (T, G) bool, mean (T, G, 3)) of points `pts` (N, 3) by frame and group (N,) each,
+    groups < 0 left out; zeros where a (frame, group) has no point."""
+    keep = group >= 0
+    fr, g, p = np.asarray(frame, np.int64)[keep], group[keep], np.asarray(pts)[keep]
+    total = np.zeros((n_frames, n_groups, 3))
+    count = np.zeros((n_frames, n_groups))
+    np.add.at(total, (fr, g), p)
+    np.add.at(count, (fr, g), 1.0)
+    active = count > 0
+    return active, np.where(active[..., None], total / np.maximum(count, 1.0)[..., None], 0.0)
+
+
 def finger_targets(frame: np.ndarray, vertex: np.ndarray, target_world: np.ndarray,
                    vertex_finger: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
     """(active (T, 5) bool, target (T, 5, 3)): per frame and finger the mean target of the
     finger's stable contacts (zeros where inactive)."""
     finger = vertex_finger[np.asarray(vertex, np.int64)]
-    keep = finger >= 0
-    f, fr, pts = finger[keep], np.asarray(frame, np.int64)[keep], np.asarray(target_world)[keep]
-    total = np.zeros((n_frames, 5, 3))
-    count = np.zeros((n_frames, 5))
-    np.add.at(total, (fr, f), pts)
-    np.add.at(count, (fr, f), 1.0)
-    active = count > 0
-    target = np.where(active[..., None], total / np.maximum(count, 1.0)[..., None], 0.0)
-    return active, target
+    return _group_means(frame, finger, target_world, n_frames, 5)
 
 
 def palm_targets(frame: np.ndarray, vertex: np.ndarray, target_world: np.ndarray,
                  vertex_finger: np.ndarray, n_frames: int) -> tuple[np.ndarray, np.ndarray]:
     """(active (T,) bool, target (T, 3)): per frame the mean target of the stable contacts of
     vertices that belong to no finger (the palm), zeros where there is none."""
-    keep = vertex_finger[np.asarray(vertex, np.int64)] < 0
-    fr, pts = np.asarray(frame, np.int64)[keep], np.asarray(target_world)[keep]
-    total = np.zeros((n_frames, 3))
-    count = np.zeros(n_frames)
-    np.add.at(total, fr, pts)
-    np.add.at(count, fr, 1.0)
-    active = count > 0
-    return active, np.where(active[:, None], total / np.maximum(count, 1.0)[:, None], 0.0)
+    palm = np.where(vertex_finger[np.asarray(vertex, np.int64)] < 0, 0, -1)
+    active, target = _group_means(frame, palm, target_world, n_frames, 1)
+    return active[:, 0], target[:, 0]
 
 
 def robot_pads(hand: RobotHand) -> np.ndarray:

@@ -20,10 +20,9 @@ def hoi_inputs(hand_model, track: HOITrack, targets: tuple[np.ndarray, np.ndarra
     keypoints = trajectory_keypoints(hand_model, track.hand)
     fingers = vertex_fingers(hand_model.weights.detach().cpu().numpy())
     frame, vertex, target = targets
-    active, target_f = finger_targets(frame, vertex, np.asarray(target).reshape(-1, 3), fingers,
-                                      track.n_frames)
-    palm_active, palm_target = palm_targets(frame, vertex, np.asarray(target).reshape(-1, 3), fingers,
-                                            track.n_frames)
+    target = np.asarray(target).reshape(-1, 3)
+    active, target_f = finger_targets(frame, vertex, target, fingers, track.n_frames)
+    palm_active, palm_target = palm_targets(frame, vertex, target, fingers, track.n_frames)
     model = object_model or ObjectModel.from_trimesh(track.object.mesh, name=track.object.name)
     return RetargetInputs(keypoints, model, np.asarray(track.object.poses, np.float64), active,
                           target_f, track.fps, palm_active, palm_target).check()
