@@ -3,6 +3,7 @@ rsl-rl's PPO runner, the end-to-end metrics, determinism, divergence as a failur
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -180,6 +181,30 @@ def test_sensor_readout_is_the_mj_forward_readout(hand, monkeypatch, slots):
         assert torch.equal(rew, rew0) and torch.equal(done, done0)
 
 
+def test_rollout_and_threads_steppers_read_out_the_last_substep_alike(hand):
+    """Both CPU steppers report what the frame's last `mj_step` leaves in `MjData`: from a
+    reset (both solvers start cold) the rollout stepper's sensor read-out of a frame equals the
+    `threads` stepper's `MjData` read-out, and its state the `mj_step` state, bit for bit; the
+    read-out is that substep's and not the frame end's (the hand is moving)."""
+    traj, obj, g = palm_carry(hand, T=30)
+    model, index = build_scene(hand, cube(), obj[0], g, SceneConfig(table=False))
+    ref = make_reference(traj, index, obj)
+    sims = {s: BatchSim(model, index, FPS, stepper=s) for s in ("rollout", "threads")}
+    for k in (5, 14, 20):
+        for sim in sims.values():
+            sim.reset([0], ref, [k])
+            sim.step(ref.ctrl[k + 1][None], ref.wrist_rot[k + 1][None], ref.wrist_transl[k + 1][None])
+        a, b = sims["rollout"], sims["threads"]
+        assert a.n_contacts[0] > 0
+        assert np.array_equal(a.state, b.state)
+        for name in ("force", "n_contacts", "tip_force", "_tips"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), (k, name)
+    d = sims["threads"].datas[0]
+    mujoco.mj_forward(model, d)                  # the frame end's own sites differ
+    tip = index.tip_sites[1]
+    assert np.linalg.norm(d.site_xpos[tip] - sims["rollout"]._tips[0, 1]) > 1e-5
+
+
 @pytest.mark.parametrize("stepper", ["rollout", "threads"])
 def test_tip_force_is_read_from_the_link_that_carries_the_tip(hand, stepper):
     """The Inspire's tip sites sit on fixed frames without geometry; the index tip's force is
@@ -285,9 +310,39 @@ def test_observation_pose_errors_follow_the_simulated_poses(hand):
     for at, (rot, _), ref_rot in pairs:
         want = Rotation.from_matrix(np.einsum("nji,njk->nik", ref_rot[env.frame], rot)).as_rotvec()
         assert np.allclose(obs[:, at:at + 3], want, atol=1e-6)
+    # the reward's object rotation error (and the termination's) is that rotation's angle
+    want = Rotation.from_matrix(np.einsum("nji,njk->nik", ref.obj_rot[env.frame], sim.object_pose()[0]))
+    assert np.allclose(env._reward()[2], want.magnitude(), atol=1e-9)
     sim.diverged[1] = True
     sim._cache.clear()
     assert np.array_equal(env._observe().numpy()[1, o_at:o_at + 3], np.zeros(3))
+    assert env._reward()[2][1] == np.pi and np.isinf(env._reward()[1][1])
+
+
+def test_action_targets_rotate_the_reference_wrist_in_the_world_frame(hand):
+    """`targets`' wrist quaternion is exp(residual) ⊗ q_ref of the next frame (scipy's
+    from_rotvec(a · rot_scale) · R_ref), the reference itself for a zero action; `quat_exp`
+    is scipy's rotation vector → quaternion, also near 0."""
+    from scipy.spatial.transform import Rotation
+
+    from c2dex_flow.sim.batch import quat_exp, quats_of
+
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(200, 3)) * np.concatenate([np.full(100, 1e-9), np.full(100, 1.0)])[:, None]
+    want = Rotation.from_rotvec(v).as_quat()[:, [3, 0, 1, 2]]
+    assert np.allclose(quat_exp(v), want, atol=1e-15, rtol=1e-12)
+    assert np.array_equal(quat_exp(np.zeros((1, 3))), [[1.0, 0.0, 0.0, 0.0]])
+    traj, obj, g = palm_carry(hand, T=30)
+    sim, index = _sim(hand, obj, g, n=3)
+    env = ResidualEnv(sim, make_reference(traj, index, obj), EnvConfig(num_envs=3, threads=1))
+    env.reset_to(np.array([3, 12, 20]))
+    ref, k1 = env.ref, np.array([4, 13, 21])
+    a = rng.uniform(-1, 1, (3, env.num_actions))
+    _, quat, transl = env.targets(a)
+    R = Rotation.from_rotvec(a[:, 3:6] * env.cfg.rot_scale).as_matrix() @ ref.wrist_rot[k1]
+    assert np.allclose(np.abs(np.einsum("ni,ni->n", quat, quats_of(R))), 1.0, atol=1e-12)
+    assert np.allclose(transl, ref.wrist_transl[k1] + a[:, :3] * env.cfg.pos_scale)
+    assert np.array_equal(env.targets(np.zeros_like(a))[1], quats_of(ref.wrist_rot[k1]))
 
 
 def test_reset_to_puts_each_copy_at_its_own_frame(hand):

@@ -2,21 +2,24 @@
 (N = 1) and the RL env. Two steppers, identical physics:
 
 - `rollout` (default): one `mujoco.rollout` call per frame over all copies (a C++ thread
-  pool of `threads` threads owned by the sim, no Python per physics step, sensors disabled),
-  then a second one-step call from the copies' final states, with sensors, whose sensor
-  output (the forward pass at those states) gives the contact forces and fingertip sites
-  (`scene.py`'s read-out sensors). The copies' states stay in one (n, nstate) array; a copy's
-  `MjData` is only written on a reset or where the sensors cannot answer (no such sensors in
-  the model, more contacts than their slots, MuJoCo resetting the forward step): there its
-  state is set back and `mj_forward` computes the same quantities;
+  pool of `threads` threads owned by the sim, no Python per physics step), with `scene.py`'s
+  read-out sensors computed in each substep's forward pass; the last substep's give the
+  contact forces and fingertip sites. The copies' states stay in one (n, nstate) array; a
+  copy's `MjData` is only written on a reset or where the sensors cannot answer (no such
+  sensors in the model, more contacts than their slots): there the frame is stepped again
+  with `mj_step` from its start, the same steps, and `MjData` holds the same quantities;
 - `threads`: a Python thread pool over the copies calling `mj_step` (which releases the GIL);
 - `warp`: MuJoCo Warp, all copies as the worlds of one device data (`warp_stepper.py`; CUDA
   where present, else Warp's CPU device), the same scene in float32; contacts and sites come
-  from a host forward pass of each copy's final state. Divergence is judged on the frame's
-  final state only (the CPU steppers check every substep).
+  from a host forward pass of each copy's state before the frame's last substep. Divergence
+  is judged on the frame's final state only (the CPU steppers check every substep).
 
-The readers (`object_pose`, `wrist_pose`, `joints`, `tips`, `object_velocity`) are
-vectorised over the state array, computed once per frame and returned read-only.
+The readers (`object_pose`, `object_position`, `object_quat`, `wrist_pose`, `wrist_position`,
+`wrist_quat`, `joints`, `tips`, `object_velocity`) are
+vectorised over the state array, computed once per frame and returned read-only. The contact
+read-out (`force`, `n_contacts`, `tip_force`) and `tips` of the CPU steppers are what the
+frame's last `mj_step` leaves in `MjData`: its forward pass, at the state one substep before the
+frame's end (the contact forces acting over that substep; 2 ms at the default timestep).
 
 A frame of the trajectory is `substeps` physics steps with constant servo targets;
 `frame_dt = substeps · timestep = 1 / fps` exactly (the timestep is adjusted to make it so).
@@ -138,10 +141,14 @@ def quats_of(R: np.ndarray) -> np.ndarray:
 
 def quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product of wxyz quaternions (…, 4), broadcast."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(np.broadcast_shapes(np.shape(a), np.shape(b)))
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
 def quat_conj(q: np.ndarray) -> np.ndarray:
@@ -158,6 +165,18 @@ def quat_log(q: np.ndarray) -> np.ndarray:
     angle = 2.0 * np.arctan2(nv, q[..., 0])
     scale = np.divide(angle, nv, out=np.full_like(nv, 2.0), where=nv > 1e-12)  # 2 v near identity
     return v * scale[..., None]
+
+
+def quat_exp(rotvec: np.ndarray) -> np.ndarray:
+    """Unit wxyz quaternions (…, 4) of rotation vectors (…, 3); the identity, exactly, for 0."""
+    angle = np.sqrt(np.einsum("...i,...i->...", rotvec, rotvec))
+    half = 0.5 * angle
+    # sin(θ/2)/θ, with its limit 1/2 near 0 (relative error θ²/24 < 1e-17 below 1e-8)
+    scale = np.divide(np.sin(half), angle, out=np.full_like(angle, 0.5), where=angle > 1e-8)
+    out = np.empty((*np.shape(angle), 4))
+    out[..., 0] = np.cos(half)
+    out[..., 1:] = rotvec * scale[..., None]
+    return out
 
 
 def _mats(q: np.ndarray) -> np.ndarray:
@@ -262,7 +281,7 @@ class BatchSim:
         self._has_tip = np.asarray(index.tip_sites) >= 0
         self._tip_sites = np.asarray(index.tip_sites)[self._has_tip]
         self._tips[:, self._has_tip] = 0.0
-        self._cache: dict[str, tuple] = {}
+        self._cache: dict = {}
         self._ref_states: tuple[Reference, tuple[np.ndarray, ...]] | None = None
         self._rollout_pool = None
         self._thread_datas: list[mujoco.MjData] = []
@@ -446,15 +465,12 @@ class BatchSim:
     def _roll(self, init: np.ndarray, warmstart: np.ndarray, control: np.ndarray, nstep: int,
               sensors: bool) -> tuple[np.ndarray, np.ndarray | None]:
         """`mujoco.rollout` of `nstep` steps from `init` (k, nstate) and the solver's warm start
-        (k, nv) with `control` (k, nstep, ncontrol), or (k, ncontrol) held constant: (states
-        (k, nstep, nstate), sensordata or None), on the sim's thread pool (also the one-step
-        forward pass with sensors: 16 copies' pass takes 0.7 ms there, 1.1 ms in the calling
-        thread)."""
+        (k, nv) with `control` (k, nstep, ncontrol): (states after each step (k, nstep, nstate),
+        the sensor data of each step's forward pass (k, nstep, nsensordata) or None), on the
+        sim's thread pool."""
         m = self.model
         k = len(init)
-        if control.ndim == 2:
-            control = control[:, None]
-        control = np.ascontiguousarray(np.broadcast_to(control, (k, nstep, control.shape[-1])))
+        control = np.ascontiguousarray(control)
         state = np.empty((k, nstep, self._nstate))
         sens = np.empty((k, nstep, m.nsensordata)) if sensors else None
         prev = m.opt.disableflags
@@ -471,13 +487,15 @@ class BatchSim:
 
     def _rollout(self, ctrl, mpos, mquat, path_pos, path_quat) -> None:
         m = self.model
-        init = self.state
-        control = np.concatenate([ctrl, mpos, mquat], axis=1)          # where the frame ends
+        init, warm0 = self.state.copy(), self.warmstart.copy()
         S = self.substeps
         path = np.concatenate([np.repeat(ctrl[:, None], S, axis=1), path_pos, path_quat], axis=2)
         if self.record_controls is not None:
             self.record_controls.append(path)
-        state, _ = self._roll(init, self.warmstart, path, S, sensors=False)
+        # the read-out sensors are computed in every substep's forward pass (0.1 ms a frame for
+        # 16 copies, against 1 ms for a separate pass); the last substep's is the read-out
+        sensing = self._sensors.ok
+        state, sens = self._roll(init, warm0, path, S, sensors=sensing)
         nq, nv = m.nq, m.nv
         times = np.concatenate([init[:, :1], state[:, :, 0]], axis=1)
         with np.errstate(invalid="ignore"):
@@ -494,33 +512,47 @@ class BatchSim:
         self._cache.clear()
         if len(live) == 0:
             return
-        if not self._sensors.ok:
-            self._settle(live, ctrl, mpos, mquat)
-            return
-        after, sens = self._roll(self.state[live], self.warmstart[live], control[live], 1, sensors=True)
-        rest = self._read_sensors(live, sens[:, 0], self.state[live, 0], after[:, 0, 0])
+        rest = self._read_sensors(live, sens[live, -1]) if sensing else live
         if len(rest):
-            self._settle(rest, ctrl, mpos, mquat)
+            self._resimulate(rest, init, warm0, path)
+
+    def _resimulate(self, envs, init: np.ndarray, warm0: np.ndarray, path: np.ndarray) -> None:
+        """The read-out of copies `envs` the sensors cannot answer for: their frame again with
+        `mj_step` from the frame's start state `init` and warm start `warm0` through the substep
+        controls `path` (n, substeps, ncontrol), the same steps `mujoco.rollout` took, after
+        which `MjData` holds the last substep's contacts and sites."""
+        m = self.model
+        nu = m.nu
+        for e in envs:
+            d = self.datas[e]
+            mujoco.mj_setState(m, d, init[e], self._spec)
+            d.qacc_warmstart[:] = warm0[e]
+            for j in range(self.substeps):
+                d.ctrl[:] = path[e, j, :nu]
+                d.mocap_pos[0] = path[e, j, nu:nu + 3]
+                d.mocap_quat[0] = path[e, j, nu + 3:nu + 7]
+                mujoco.mj_step(m, d)
+            self._contacts(e)
+            self._read_sites(e)
 
     def _warp_frame(self, ctrl, mpos, mquat, path_pos, path_quat) -> None:
         nq, nv = self.model.nq, self.model.nv
         live = np.flatnonzero(~self.diverged)
         if len(live) == 0:
             return
-        state = self._warp.run(self.state, ctrl, path_pos, path_quat)[live]
+        before, state = (x[live] for x in self._warp.run(self.state, ctrl, path_pos, path_quat))
         with np.errstate(invalid="ignore"):
             bad = (~np.isfinite(state).all(axis=1)
                    | ~(np.abs(state[:, 1 + nq:1 + nq + nv]).max(axis=1) <= self.cfg.max_speed))
         self.diverged[live[bad]] = True
-        live, state = live[~bad], state[~bad]
+        live, state, before = live[~bad], state[~bad], before[~bad]
         self.state[live] = state
         self._cache.clear()
-        if len(live):
-            self._settle(live, ctrl, mpos, mquat)
+        if len(live):       # the read-out of the frame's last step, as the CPU steppers read it
+            self._settle(live, before, ctrl, path_pos[:, -1], path_quat[:, -1])
 
-    def _read_sensors(self, envs: np.ndarray, sens: np.ndarray, t0: np.ndarray, t1: np.ndarray
-                      ) -> np.ndarray:
-        """Contact forces and fingertip sites of copies `envs` from their forward pass's sensor
+    def _read_sensors(self, envs: np.ndarray, sens: np.ndarray) -> np.ndarray:
+        """Contact forces and fingertip sites of copies `envs` from their last substep's sensor
         data (k, nsensordata); the copies the sensors cannot answer for are returned."""
         S = self._sensors
         k = len(envs)
@@ -529,7 +561,7 @@ class BatchSim:
         found = hand[:, 0, 0].astype(int)
         fn = np.abs(hand[:, :, 1])
         tips = np.zeros((k, 5))
-        over = (found > slots) | ~(t1 > t0) | ~np.isfinite(sens).all(axis=1)
+        over = (found > slots) | ~np.isfinite(sens).all(axis=1)
         for f, a, sl in S.tips:
             tip = sens[:, a:a + 4 * sl].reshape(k, sl, 4)
             n_tip = tip[:, 0, 0].astype(int)
@@ -548,12 +580,13 @@ class BatchSim:
         self.tip_force[envs] = tips
         return envs[over]
 
-    def _settle(self, envs, ctrl, mpos, mquat) -> None:
-        """Copies `envs`' `MjData` take their states; contacts and sites from `mj_forward`."""
+    def _settle(self, envs, states: np.ndarray, ctrl, mpos, mquat) -> None:
+        """Copies `envs`' `MjData` take `states` (k, nstate) and targets `ctrl`, `mpos`, `mquat`
+        (n, …); contacts and sites from `mj_forward`."""
         m = self.model
-        for e in envs:
+        for e, st in zip(envs, states, strict=True):
             d = self.datas[e]
-            mujoco.mj_setState(m, d, self.state[e], self._spec)
+            mujoco.mj_setState(m, d, st, self._spec)
             d.qacc_warmstart[:] = self.warmstart[e]
             d.ctrl[:] = ctrl[e]
             d.mocap_pos[0] = mpos[e]
@@ -582,10 +615,11 @@ class BatchSim:
         self.force[e], self.n_contacts[e], self.tip_force[e] = float(fn.sum()), int(sel.sum()), tips
 
     def step(self, ctrl: np.ndarray, wrist_rot: np.ndarray, wrist_transl: np.ndarray) -> None:
-        """One trajectory frame for every copy: servo targets (n, nu), wrist targets (n, 3, 3)
-        and (n, 3)."""
+        """One trajectory frame for every copy: servo targets (n, nu), wrist targets: rotations
+        (n, 3, 3) or unit wxyz quaternions (n, 4), and positions (n, 3)."""
         ctrl = np.asarray(ctrl, np.float64)
-        mquat = quats_of(np.asarray(wrist_rot, np.float64))
+        wrist_rot = np.asarray(wrist_rot, np.float64)
+        mquat = wrist_rot if wrist_rot.shape[-1:] == (4,) else quats_of(wrist_rot)
         mpos = np.asarray(wrist_transl, np.float64)
         path_pos, path_quat = self.wrist_path(mpos, mquat)
         if self.stepper == "rollout":
@@ -600,8 +634,9 @@ class BatchSim:
         self._cache.clear()
 
     # ------------------------------------------------------------------ reading
-    def _cached(self, key: str, compute) -> tuple:
-        """`compute()`'s arrays, once per frame, read-only."""
+    def per_state(self, key, compute) -> tuple:
+        """`compute()`'s tuple of arrays under the hashable `key`, computed once per state of
+        the copies (forgotten on every step, reset and restore), read-only."""
         if key not in self._cache:
             out = compute()
             for x in out:
@@ -619,37 +654,48 @@ class BatchSim:
             q = _safe_quat(self._qpos(self.index.object_qpos + 3, 4))
             q[self.diverged] = [1.0, 0.0, 0.0, 0.0]
             return (q,)
-        return self._cached("object_quat", compute)[0]
+        return self.per_state("object_quat", compute)[0]
 
     def wrist_quat(self) -> np.ndarray:
         """(n, 4) wxyz: the hand base's unit orientation quaternion."""
-        return self._cached("wrist_quat", lambda: (_safe_quat(self._qpos(self.index.base_qpos + 3, 4)),))[0]
+        return self.per_state("wrist_quat", lambda: (_safe_quat(self._qpos(self.index.base_qpos + 3, 4)),))[0]
+
+    def object_position(self) -> np.ndarray:
+        """(n, 3): the object's position in the world (NaN where diverged)."""
+        def compute():
+            t = self._qpos(self.index.object_qpos, 3).copy()
+            t[self.diverged] = np.nan
+            return (t,)
+        return self.per_state("object_position", compute)[0]
 
     def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """(n, 3, 3), (n, 3): object → world of every copy (NaN where diverged)."""
         def compute():
-            rot, t = _mats(self.object_quat()), self._qpos(self.index.object_qpos, 3).copy()
-            rot[self.diverged], t[self.diverged] = np.nan, np.nan
-            return rot, t
-        return self._cached("object_pose", compute)
+            rot = _mats(self.object_quat())
+            rot[self.diverged] = np.nan
+            return rot, self.object_position()
+        return self.per_state("object_pose", compute)
 
     def object_velocity(self) -> np.ndarray:
         """(n, 6) linear (world) and angular (body) velocity of the object."""
         a = 1 + self.model.nq + self.index.object_dof
-        return self._cached("object_velocity", lambda: (self.state[:, a:a + 6].copy(),))[0]
+        return self.per_state("object_velocity", lambda: (self.state[:, a:a + 6].copy(),))[0]
+
+    def wrist_position(self) -> np.ndarray:
+        """(n, 3): the hand base's position in the world."""
+        return self.per_state("wrist_position", lambda: (self._qpos(self.index.base_qpos, 3).copy(),))[0]
 
     def wrist_pose(self) -> tuple[np.ndarray, np.ndarray]:
-        def compute():
-            return _mats(self.wrist_quat()), self._qpos(self.index.base_qpos, 3).copy()
-        return self._cached("wrist_pose", compute)
+        """(n, 3, 3), (n, 3): hand base → world of every copy."""
+        return self.per_state("wrist_pose", lambda: (_mats(self.wrist_quat()), self.wrist_position()))
 
     def joints(self) -> np.ndarray:
         """(n, nu) measured positions of the actuated joints, in actuator order."""
-        return self._cached("joints", lambda: (self.state[:, 1 + self._ctrl_qpos],))[0]
+        return self.per_state("joints", lambda: (self.state[:, 1 + self._ctrl_qpos],))[0]
 
     def tips(self) -> np.ndarray:
         """(n, 5, 3) fingertip keypoint positions (NaN for a hand without that site)."""
-        return self._cached("tips", lambda: (self._tips.copy(),))[0]
+        return self.per_state("tips", lambda: (self._tips.copy(),))[0]
 
 
 def _safe_quat(q: np.ndarray) -> np.ndarray:

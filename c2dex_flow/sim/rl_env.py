@@ -27,7 +27,6 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 import torch
-from scipy.spatial.transform import Rotation
 
 try:
     from rsl_rl.env import VecEnv
@@ -36,7 +35,7 @@ except ImportError:  # rsl-rl-lib (with tensordict) is the `rl` extra; replay wo
     VecEnv = object  # type: ignore[misc,assignment]
     TensorDict = None  # type: ignore[misc,assignment]
 
-from .batch import BatchSim, Reference, quat_conj, quat_log, quat_mul, quats_of
+from .batch import BatchSim, Reference, quat_conj, quat_exp, quat_log, quat_mul, quats_of
 
 TIP_WEIGHTS = np.array([0.9, 0.8, 0.75, 0.6, 0.6])
 TIP_KERNELS = np.array([100.0, 90.0, 80.0, 60.0, 60.0])
@@ -100,8 +99,10 @@ class ResidualEnv(VecEnv):
         self.rng = np.random.default_rng(cfg.seed)
         self.lo, self.hi = (sim.model.actuator_ctrlrange[:, i].copy() for i in (0, 1))
         self.ref_tips = reference_tips(sim, ref)
-        # the reference orientations' inverses, for the pose errors of the observation
-        self._wrist_q_inv = quat_conj(quats_of(ref.wrist_rot))
+        # the reference orientations as quaternions: the wrist targets, and the inverses for the
+        # pose errors of reward and observation
+        self._wrist_q = quats_of(ref.wrist_rot)
+        self._wrist_q_inv = quat_conj(self._wrist_q)
         self._obj_q_inv = quat_conj(quats_of(ref.obj_rot))
         self.weight = max(sim.index.mass * float(np.linalg.norm(sim.model.opt.gravity)), 1e-6)
         self.frame = np.zeros(self.num_envs, int)
@@ -134,18 +135,18 @@ class ResidualEnv(VecEnv):
 
     # ------------------------------------------------------------------ targets
     def targets(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(ctrl, wrist_rot, wrist_transl) of the next frame for `actions` (num_envs, 6 + nu)."""
+        """(ctrl (n, nu), wrist orientation (n, 4) wxyz, wrist position (n, 3)) of the next frame
+        for `actions` (num_envs, 6 + nu): `BatchSim.step`'s arguments."""
         a = np.clip(np.nan_to_num(np.asarray(actions, np.float64)), -1.0, 1.0)
         k1 = np.minimum(self.frame + 1, self.ref.n_frames - 1)
         c = self.cfg
         ctrl = np.clip(self.ref.ctrl[k1] + a[:, 6:] * c.finger_scale * (self.hi - self.lo), self.lo, self.hi)
         transl = self.ref.wrist_transl[k1] + a[:, :3] * c.pos_scale
-        rot = Rotation.from_rotvec(a[:, 3:6] * c.rot_scale).as_matrix() @ self.ref.wrist_rot[k1]
-        return ctrl, rot, transl
+        quat = quat_mul(quat_exp(a[:, 3:6] * c.rot_scale), self._wrist_q[k1])   # world-frame residual
+        return ctrl, quat, transl
 
     def step(self, actions: torch.Tensor):
-        ctrl, rot, transl = self.targets(actions.detach().cpu().numpy())
-        self.sim.step(ctrl, rot, transl)
+        self.sim.step(*self.targets(actions.detach().cpu().numpy()))
         self.frame = np.minimum(self.frame + 1, self.ref.n_frames - 1)
         self.episode_length_buf += 1
         reward, obj_err, rot_err = self._reward()
@@ -167,15 +168,24 @@ class ResidualEnv(VecEnv):
                 torch.as_tensor(done, dtype=torch.long), extras)
 
     # ------------------------------------------------------------------ reward, observation
+    def _pose_rotvecs(self) -> tuple[np.ndarray, np.ndarray]:
+        """(wrist, object) rotation errors (n, 3) of the current state against the current
+        frames' reference, log(q_ref⁻¹ ⊗ q) (R_refᵀ R as a rotation vector); once per state, for
+        reward and observation. A diverged object reads the identity (its error the reference's)."""
+        k, sim = self.frame, self.sim
+
+        def compute():
+            return (quat_log(quat_mul(self._wrist_q_inv[k], sim.wrist_quat())),
+                    quat_log(quat_mul(self._obj_q_inv[k], sim.object_quat())))
+        return sim.per_state(("pose_rotvecs", id(self), k.tobytes()), compute)
+
     def _reward(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         k, ref, sim = self.frame, self.ref, self.sim
-        orot, otr = sim.object_pose()
-        wrot, wtr = sim.wrist_pose()
-        obj_err = np.linalg.norm(otr - ref.obj_transl[k], axis=1)
-        rot_err = _angle(orot, ref.obj_rot[k])
-        obj_err = np.nan_to_num(obj_err, nan=np.inf)
-        w_err = np.linalg.norm(wtr - ref.wrist_transl[k], axis=1)
-        w_rot = _angle(wrot, ref.wrist_rot[k])
+        w_rotvec, o_rotvec = self._pose_rotvecs()
+        obj_err = np.nan_to_num(np.linalg.norm(sim.object_position() - ref.obj_transl[k], axis=1), nan=np.inf)
+        rot_err = np.where(sim.diverged, np.pi, np.linalg.norm(o_rotvec, axis=1))
+        w_err = np.linalg.norm(sim.wrist_position() - ref.wrist_transl[k], axis=1)
+        w_rot = np.linalg.norm(w_rotvec, axis=1)
         q_err = np.abs(sim.joints() - ref.ctrl[k]).mean(axis=1)
         tip_d = np.linalg.norm(sim.tips() - self.ref_tips[k], axis=2)          # (n, 5)
         tips = np.nansum(TIP_WEIGHTS * np.exp(-TIP_KERNELS * tip_d), axis=1)
@@ -190,14 +200,12 @@ class ResidualEnv(VecEnv):
         k, ref, sim = self.frame, self.ref, self.sim
         kn = np.minimum(k + 1, ref.n_frames - 1)
         q = sim.joints()
-        otr = sim.object_pose()[1]
-        wtr = sim.wrist_pose()[1]
+        otr = sim.object_position()
+        wtr = sim.wrist_position()
         vel = sim.object_velocity()
         rel_tips = (sim.tips() - otr[:, None]).reshape(self.num_envs, -1)
-        # R_refᵀ R as quaternions, q_ref⁻¹ ⊗ q; a diverged object reads 0
-        w_rotvec = quat_log(quat_mul(self._wrist_q_inv[k], sim.wrist_quat()))
-        o_rotvec = quat_log(quat_mul(self._obj_q_inv[k], sim.object_quat()))
-        o_rotvec[sim.diverged] = 0.0
+        w_rotvec, o_rotvec = self._pose_rotvecs()
+        o_rotvec = np.where(sim.diverged[:, None], 0.0, o_rotvec)     # a diverged object reads 0
         parts = [(k / (ref.n_frames - 1))[:, None], q - ref.ctrl[k], ref.ctrl[kn] - q,
                  10 * (wtr - ref.wrist_transl[k]), w_rotvec, 10 * (otr - wtr),
                  10 * (otr - ref.obj_transl[k]), 10 * (ref.obj_transl[kn] - otr), o_rotvec,

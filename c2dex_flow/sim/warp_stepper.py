@@ -5,9 +5,10 @@ The same scene (the `MjModel` `scene.py` builds, unchanged) is put on a Warp dev
 FULLPHYSICS states (time, qpos, qvel, act: the host `BatchSim.state` stays the source of truth,
 so `reset`, `snapshot` and `restore` work as with the CPU steppers), their servo targets, and per
 substep the wrist's mocap target, steps all worlds `substeps` times with `mujoco_warp.step`, and
-reads the states back. Contact forces and fingertip sites are then read on the host from a CPU
-forward pass of the final state (`BatchSim._settle`), so every reader returns the same
-quantities as with the CPU steppers.
+reads the states back, the final ones and those before the last substep. Contact forces and
+fingertip sites are then read on the host from a CPU forward pass of the latter with the last
+substep's targets (`BatchSim._settle`): the forward pass of the frame's last step, which the CPU
+steppers read, so every reader returns the same quantities.
 
 Warp computes in float32: a copy's rollout equals the CPU stepper's to about 1e-5 m over a few
 hundred steps on the test scenes (tests/test_sim_warp.py), not bit for bit. The device is CUDA
@@ -67,20 +68,20 @@ class WarpStepper:
         self.naconmax = int(self.data.naconmax)
 
     def run(self, state: np.ndarray, ctrl: np.ndarray, path_pos: np.ndarray, path_quat: np.ndarray
-            ) -> np.ndarray:
+            ) -> tuple[np.ndarray, np.ndarray]:
         """Step every world from `state` (n, nstate) with servo targets `ctrl` (n, nu) and the
         wrist's mocap targets per substep `path_pos` (n, S, 3), `path_quat` (n, S, 4) wxyz:
-        the states after the S substeps, (n, nstate), float64."""
+        (the states before the last substep, the states after the S substeps), each (n, nstate)
+        float64."""
         wp, mjw, d = self._wp, self._mjw, self.data
-        s = self.slices
+        S = path_pos.shape[1]
         with quiet_warp(), wp.ScopedDevice(self.device):   # (the first frame compiles, quietly)
-            d.time.assign(state[:, s["time"]][:, 0].astype(np.float32))
-            d.qpos.assign(state[:, s["qpos"]].astype(np.float32))
-            d.qvel.assign(state[:, s["qvel"]].astype(np.float32))
-            if s["act"].stop > s["act"].start:
-                d.act.assign(state[:, s["act"]].astype(np.float32))
+            self._upload(state)
             d.ctrl.assign(np.asarray(ctrl, np.float32))
-            for j in range(path_pos.shape[1]):
+            before = state
+            for j in range(S):
+                if j == S - 1:
+                    before = self._download(state)
                 d.mocap_pos.assign(np.ascontiguousarray(path_pos[:, j, None], np.float32))
                 d.mocap_quat.assign(np.ascontiguousarray(path_quat[:, j, None], np.float32))
                 mjw.step(self.model, d)
@@ -88,12 +89,24 @@ class WarpStepper:
             if contacts > self.naconmax:
                 raise RuntimeError(f"warp stepper: {contacts} contacts over the "
                                    f"{self.naconmax} allocated: raise nconmax")
-            out = np.empty_like(state)
-            out[:, s["time"]] = d.time.numpy()[:, None]
-            out[:, s["qpos"]] = d.qpos.numpy()
-            out[:, s["qvel"]] = d.qvel.numpy()
-            if s["act"].stop > s["act"].start:
-                out[:, s["act"]] = d.act.numpy()
+            return before, self._download(state)
+
+    def _upload(self, state: np.ndarray) -> None:
+        d, s = self.data, self.slices
+        d.time.assign(state[:, s["time"]][:, 0].astype(np.float32))
+        d.qpos.assign(state[:, s["qpos"]].astype(np.float32))
+        d.qvel.assign(state[:, s["qvel"]].astype(np.float32))
+        if s["act"].stop > s["act"].start:
+            d.act.assign(state[:, s["act"]].astype(np.float32))
+
+    def _download(self, like: np.ndarray) -> np.ndarray:
+        d, s = self.data, self.slices
+        out = np.empty_like(like)
+        out[:, s["time"]] = d.time.numpy()[:, None]
+        out[:, s["qpos"]] = d.qpos.numpy()
+        out[:, s["qvel"]] = d.qvel.numpy()
+        if s["act"].stop > s["act"].start:
+            out[:, s["act"]] = d.act.numpy()
         return out
 
 
