@@ -18,7 +18,12 @@ or `--seq` a sequence folder:
   on Warp's device (CUDA where present, else its CPU device), with the device's name
   (`warp_env_frames_per_s`; kernels compiled before the timing);
 - `rl_refine` wall time per sequence at the default budget (pipeline.yaml `sim.env`,
-  `sim.ppo`): training + the deterministic rollout (`rl_refine_s_per_seq`).
+  `sim.ppo`): training + the deterministic rollout (`rl_refine_s_per_seq`); training's env
+  frames per second (`train_env_steps_per_s`), as physics steps against the raw rollout's rate
+  above (`train_vs_rollout`, goal ≥ 0.5), and the share of training's wall time spent inside
+  `mujoco.rollout` (`train_physics_share`: the policy's exploration makes contact-richer,
+  costlier physics than the reference motion the raw rate was measured on, so this share, not
+  the ratio, says how much of training is overhead).
 
 Writes results/bench/rl.json.
 """
@@ -216,9 +221,13 @@ def main() -> None:
         res = train_residual(sim, ref, env_cfg, ppo)
         sim.close()
         rollout(BatchSim(mj, index, ref.fps, n=1), ref, res.policy, env_cfg)
+        train_rate = res.env_steps / res.seconds
         result.update({"rl_refine_s_per_seq": round(time.perf_counter() - start, 2),
                        "ppo_iterations": ppo.iterations, "env_steps": res.env_steps,
-                       "train_env_steps_per_s": round(res.env_steps / res.seconds, 1)})
+                       "train_env_steps_per_s": round(train_rate, 1),
+                       "train_vs_rollout": round(train_rate * substeps / med["raw"], 3),
+                       "goal_train_vs_rollout": 0.5,
+                       "train_physics_share": round(sim.physics_s / res.seconds, 3)})
     write_result(args.out, result)
 
 

@@ -41,6 +41,7 @@ flag stays set until that copy is reset.
 
 from __future__ import annotations
 
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -288,6 +289,7 @@ class BatchSim:
         # a list here receives each frame's substep controls (n, substeps, ncontrol) of the
         # rollout stepper: what a raw `mujoco.rollout` of the same motion is given (benchmarks)
         self.record_controls: list[np.ndarray] | None = None
+        self.physics_s = 0.0              # wall seconds spent inside `mujoco.rollout` (benchmarks)
         if stepper == "rollout":
             pooled = self.threads > 1
             self._rollout_pool = rollout.Rollout(nthread=self.threads if pooled else 0)
@@ -476,6 +478,7 @@ class BatchSim:
         prev = m.opt.disableflags
         flag = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
         m.opt.disableflags = (prev & ~flag) if sensors else (prev | flag)
+        start = time.perf_counter()
         try:
             self._rollout_pool.rollout([m] * k, self._thread_datas, np.ascontiguousarray(init), control,
                                        control_spec=self._cspec, skip_checks=True, nstep=nstep,
@@ -483,6 +486,7 @@ class BatchSim:
                                        state=state, sensordata=sens)
         finally:
             m.opt.disableflags = prev
+            self.physics_s += time.perf_counter() - start
         return state, sens
 
     def _rollout(self, ctrl, mpos, mquat, path_pos, path_quat) -> None:
