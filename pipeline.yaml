@@ -15,6 +15,7 @@ datasets:
   synth3_accept6: {adapter: synthetic, root: data/accept6}    # docs/tuning.md: synthhoi-v3 (seed 666), acceptance of `sim.refine: cem`
   synth3_accept7: {adapter: synthetic, root: data/accept7}    # docs/tuning.md: synthhoi-v3 (seed 777), acceptance of the refiner's budget
   synth3_accept8: {adapter: synthetic, root: data/accept8}    # docs/tuning.md: synthhoi-v3 (seed 888), the `palm` variant and the wrist's stiffness (oracle)
+  synth3_accept9: {adapter: synthetic, root: data/accept9}    # docs/tuning.md: synthhoi-v3 (seed 999), the 3 ms timestep with the planner
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
     root: data/dexycb

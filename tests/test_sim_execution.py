@@ -199,6 +199,7 @@ def test_rollout_and_threads_steppers_read_out_the_last_substep_alike(hand):
         assert np.array_equal(a.state, b.state)
         for name in ("force", "n_contacts", "tip_force", "_tips"):
             assert np.array_equal(getattr(a, name), getattr(b, name)), (k, name)
+    assert sims["rollout"].physics_s > 0          # the bench's count of time inside mujoco.rollout
     d = sims["threads"].datas[0]
     mujoco.mj_forward(model, d)                  # the frame end's own sites differ
     tip = index.tip_sites[1]

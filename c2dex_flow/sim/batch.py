@@ -289,7 +289,7 @@ class BatchSim:
         # a list here receives each frame's substep controls (n, substeps, ncontrol) of the
         # rollout stepper: what a raw `mujoco.rollout` of the same motion is given (benchmarks)
         self.record_controls: list[np.ndarray] | None = None
-        self.physics_s = 0.0              # wall seconds spent inside `mujoco.rollout` (benchmarks)
+        self.physics_s = 0.0              # wall seconds inside `mujoco.rollout` (rollout stepper; benchmarks)
         if stepper == "rollout":
             pooled = self.threads > 1
             self._rollout_pool = rollout.Rollout(nthread=self.threads if pooled else 0)
