@@ -21,9 +21,11 @@ or `--seq` a sequence folder:
   `sim.ppo`): training + the deterministic rollout (`rl_refine_s_per_seq`); training's env
   frames per second (`train_env_steps_per_s`), as physics steps against the raw rollout's rate
   above (`train_vs_rollout`, goal ≥ 0.5), and the share of training's wall time spent inside
-  `mujoco.rollout` (`train_physics_share`: the policy's exploration makes contact-richer,
-  costlier physics than the reference motion the raw rate was measured on, so this share, not
-  the ratio, says how much of training is overhead).
+  `mujoco.rollout` (`train_physics_share`), and the physics time per env frame in training and
+  in the VecEnv's zero-action blocks (`train_physics_ms_per_env_frame`,
+  `vecenv_physics_ms_per_env_frame`): the policy's exploration can make costlier physics than
+  the reference motion the raw rate is measured on, and then the share, not the ratio, says how
+  much of training is overhead.
 
 Writes results/bench/rl.json.
 """
@@ -106,17 +108,20 @@ def paired_rates(mj, raw_mj, index, ref, cfg: EnvConfig, frames: int, blocks: in
     raw_mj.opt.timestep = mj.opt.timestep           # as BatchSim set it
     steps = frames * cfg.num_envs * sim.substeps
     rng = np.random.default_rng(0)
-    out: dict[str, list[float]] = {k: [] for k in ("vec", "vec_cpu", "raw", "raw_cpu", "held", "held_cpu")}
+    out: dict[str, list[float]] = {k: [] for k in ("vec", "vec_cpu", "raw", "raw_cpu", "held", "held_cpu",
+                                                   "vec_physics_ms")}
     data = [mujoco.MjData(raw_mj) for _ in range(cfg.threads)]
     for _ in range(blocks):
         first = rng.integers(0, ref.n_frames - frames - 1, cfg.num_envs)
         env.reset_to(first)
         states, warm = sim.state.copy(), sim.warmstart.copy()
         sim.record_controls = []
+        physics0 = sim.physics_s
         start, cpu = time.perf_counter(), time.process_time()
         for _ in range(frames):
             env.step(zeros)
         out["vec"].append(steps / (time.perf_counter() - start))
+        out["vec_physics_ms"].append(1e3 * (sim.physics_s - physics0) / (frames * cfg.num_envs))
         out["vec_cpu"].append(steps / (time.process_time() - cpu))
         control = np.ascontiguousarray(np.concatenate(sim.record_controls, axis=1))
         sim.record_controls = None
@@ -199,6 +204,7 @@ def main() -> None:
               "num_envs": env_cfg.num_envs, "threads": env_cfg.threads,
               "substeps_per_frame": substeps, "timestep_s": float(mj.opt.timestep),
               "vecenv_physics_steps_per_s": round(med["vec"], 1),
+              "vecenv_physics_ms_per_env_frame": round(med["vec_physics_ms"], 4),
               "rollout_physics_steps_per_s": round(med["raw"], 1),
               "vecenv_vs_rollout": round(med["vec"] / med["raw"], 3), "goal_vecenv_vs_rollout": 0.7,
               "vecenv_vs_rollout_each": [round(a / b, 3) for a, b in zip(r["vec"], r["raw"], strict=True)],
@@ -227,7 +233,8 @@ def main() -> None:
                        "train_env_steps_per_s": round(train_rate, 1),
                        "train_vs_rollout": round(train_rate * substeps / med["raw"], 3),
                        "goal_train_vs_rollout": 0.5,
-                       "train_physics_share": round(sim.physics_s / res.seconds, 3)})
+                       "train_physics_share": round(sim.physics_s / res.seconds, 3),
+                       "train_physics_ms_per_env_frame": round(1e3 * sim.physics_s / res.env_steps, 4)})
     write_result(args.out, result)
 
 

@@ -152,10 +152,11 @@ def test_vecenv_runs_real_ppo_iterations_and_a_fixed_seed_repeats(hand):
 
 
 @pytest.mark.parametrize("slots", [None, 1])
-def test_sensor_readout_is_the_mj_forward_readout(hand, monkeypatch, slots):
+def test_sensor_readout_is_the_mj_step_readout(hand, monkeypatch, slots):
     """Contact forces and sites from the rollout's sensor output (scene read-out sensors) equal
-    the per-copy `mj_forward` ones bit for bit; with too few sensor slots (slots=1) the copies
-    that overflow fall back to `mj_forward`, again bit for bit."""
+    those `mj_step` leaves in each copy's `MjData` (a model without the sensors: every frame is
+    re-stepped) bit for bit, and so do the trajectories, observations and rewards; with too few
+    sensor slots (slots=1) the copies that overflow are re-stepped, again bit for bit."""
     if slots is not None:
         monkeypatch.setattr("c2dex_flow.sim.scene.CONTACT_SLOTS", slots)
         monkeypatch.setattr("c2dex_flow.sim.scene.TIP_SLOTS", slots)
@@ -200,10 +201,34 @@ def test_rollout_and_threads_steppers_read_out_the_last_substep_alike(hand):
         for name in ("force", "n_contacts", "tip_force", "_tips"):
             assert np.array_equal(getattr(a, name), getattr(b, name)), (k, name)
     assert sims["rollout"].physics_s > 0          # the bench's count of time inside mujoco.rollout
+    assert sims["rollout"].restepped == 0         # the sensors answered every frame
     d = sims["threads"].datas[0]
     mujoco.mj_forward(model, d)                  # the frame end's own sites differ
     tip = index.tip_sites[1]
     assert np.linalg.norm(d.site_xpos[tip] - sims["rollout"]._tips[0, 1]) > 1e-5
+    for sim in sims.values():
+        sim.close()
+
+
+def test_step_takes_wrist_quaternions_as_rotations(hand):
+    """`BatchSim.step` given the wrist targets as wxyz quaternions (the env's `targets`) runs
+    the same frame, bit for bit, as given the rotation matrices they come from."""
+    from c2dex_flow.sim.batch import quats_of
+
+    traj, obj, g = palm_carry(hand, T=30)
+    model, index = build_scene(hand, cube(), obj[0], g, SceneConfig(table=False))
+    ref = make_reference(traj, index, obj)
+    out = []
+    for as_quat in (False, True):
+        sim = BatchSim(model, index, FPS, n=2)
+        sim.reset([0, 1], ref, [8, 16])
+        for j in range(1, 6):
+            k = np.array([8 + j, 16 + j])
+            rot = quats_of(ref.wrist_rot[k]) if as_quat else ref.wrist_rot[k]
+            sim.step(ref.ctrl[k], rot, ref.wrist_transl[k])
+        out.append((sim.state.copy(), sim.tip_force.copy()))
+        sim.close()
+    assert np.array_equal(out[0][0], out[1][0]) and np.array_equal(out[0][1], out[1][1])
 
 
 @pytest.mark.parametrize("stepper", ["rollout", "threads"])
@@ -292,6 +317,8 @@ def test_observation_pose_errors_follow_the_simulated_poses(hand):
 
     from scipy.spatial.transform import Rotation
 
+    from c2dex_flow.sim.batch import quat_conj
+
     traj, obj, g = palm_carry(hand, T=30)
     sim, index = _sim(hand, obj, g, n=3)
     ref = make_reference(traj, index, obj)
@@ -314,6 +341,13 @@ def test_observation_pose_errors_follow_the_simulated_poses(hand):
     # the reward's object rotation error (and the termination's) is that rotation's angle
     want = Rotation.from_matrix(np.einsum("nji,njk->nik", ref.obj_rot[env.frame], sim.object_pose()[0]))
     assert np.allclose(env._reward()[2], want.magnitude(), atol=1e-9)
+    # and the reward's wrist term 0.6 exp(−θ) uses the wrist's: removing it changes r by exactly that
+    theta_w = Rotation.from_matrix(np.einsum("nji,njk->nik", ref.wrist_rot[env.frame], sim.wrist_pose()[0]))
+    r = env._reward()[0]
+    env._wrist_q_inv = env._wrist_q_inv.copy()
+    env._wrist_q_inv[env.frame] = quat_conj(sim.wrist_quat())       # the reference = the simulated wrist
+    sim._cache.clear()
+    assert np.allclose(r - env._reward()[0], 0.6 * (np.exp(-theta_w.magnitude()) - 1.0), atol=1e-9)
     sim.diverged[1] = True
     sim._cache.clear()
     assert np.array_equal(env._observe().numpy()[1, o_at:o_at + 3], np.zeros(3))

@@ -65,6 +65,32 @@ def test_warp_steps_many_copies_from_their_own_states(scene):
     assert np.ptp(poses[0][:, 0]) > 0.005
 
 
+def test_warp_reads_out_the_last_substep_as_the_cpu_does(scene):
+    """Warp's contact read-out and fingertip sites are those of the frame's last substep, as the
+    CPU stepper's: equal to float32 tolerance, and far closer to them than the frame end's own
+    sites are (the hand is lifting)."""
+    import mujoco
+
+    model, index, ref = scene
+    sims = {s: BatchSim(model, index, FPS, n=1, stepper=s) for s in ("rollout", "warp")}
+    k = 14
+    for sim in sims.values():
+        sim.reset([0], ref, [k])
+        sim.step(ref.ctrl[k + 1][None], ref.wrist_rot[k + 1][None], ref.wrist_transl[k + 1][None])
+    cpu, gpu = sims["rollout"], sims["warp"]
+    has = np.asarray(index.tip_sites) >= 0
+    d = mujoco.MjData(model)
+    mujoco.mj_setState(model, d, cpu.state[0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    mujoco.mj_kinematics(model, d)
+    end = d.site_xpos[np.asarray(index.tip_sites)[has]]
+    moved = np.abs(end - cpu.tips()[0, has]).max()
+    assert moved > 5e-5
+    assert np.abs(gpu.tips()[0, has] - cpu.tips()[0, has]).max() < 0.2 * moved
+    assert cpu.force[0] > 0 and np.isclose(gpu.force[0], cpu.force[0], rtol=0.03, atol=0.01)
+    for sim in sims.values():
+        sim.close()
+
+
 def test_unknown_stepper_is_named():
     hand = load_robot_hand("inspire")
     traj, obj, g = palm_carry(hand, T=4)

@@ -16,7 +16,7 @@
 
 The readers (`object_pose`, `object_position`, `object_quat`, `wrist_pose`, `wrist_position`,
 `wrist_quat`, `joints`, `tips`, `object_velocity`) are
-vectorised over the state array, computed once per frame and returned read-only. The contact
+vectorised over the state array, computed once per state and returned read-only. The contact
 read-out (`force`, `n_contacts`, `tip_force`) and `tips` of the CPU steppers are what the
 frame's last `mj_step` leaves in `MjData`: its forward pass, at the state one substep before the
 frame's end (the contact forces acting over that substep; 2 ms at the default timestep).
@@ -103,7 +103,7 @@ class Snapshot:
     mocap_pos: np.ndarray       # (3,) the wrist target the last frame ended at
     mocap_quat: np.ndarray      # (4,) wxyz
     tips: np.ndarray            # (5, 3) fingertip sites
-    force: float                # N, hand → object after the last frame
+    force: float                # N, hand → object in the last frame's read-out
     n_contacts: int
     tip_force: np.ndarray       # (5,) N
     diverged: bool
@@ -251,7 +251,8 @@ class _Sensors:
 
 class BatchSim:
     """`n` copies of `model` (see module). `state` (n, nstate, FULLPHYSICS) is every copy's
-    current state; with the `rollout` stepper `datas[e]` holds it only after a reset."""
+    current state; with the `rollout` and `warp` steppers `datas[e]` is only scratch (a reset,
+    a re-stepped frame, the host read-out), not the copy's state."""
 
     def __init__(self, model: mujoco.MjModel, index: SceneIndex, fps: float, n: int = 1,
                  threads: int = 1, cfg: SceneConfig | None = None, stepper: str = "rollout"):
@@ -278,7 +279,7 @@ class BatchSim:
         self.warmstart = np.zeros((n, model.nv))
         for e, d in enumerate(self.datas):
             mujoco.mj_getState(model, d, self.state[e], self._spec)
-        self._tips = np.full((n, 5, 3), np.nan)   # fingertip sites after the last frame
+        self._tips = np.full((n, 5, 3), np.nan)   # fingertip sites of the last frame's read-out
         self._has_tip = np.asarray(index.tip_sites) >= 0
         self._tip_sites = np.asarray(index.tip_sites)[self._has_tip]
         self._tips[:, self._has_tip] = 0.0
@@ -290,6 +291,7 @@ class BatchSim:
         # rollout stepper: what a raw `mujoco.rollout` of the same motion is given (benchmarks)
         self.record_controls: list[np.ndarray] | None = None
         self.physics_s = 0.0              # wall seconds inside `mujoco.rollout` (rollout stepper; benchmarks)
+        self.restepped = 0                # copy-frames stepped again with mj_step (`_resimulate`)
         if stepper == "rollout":
             pooled = self.threads > 1
             self._rollout_pool = rollout.Rollout(nthread=self.threads if pooled else 0)
@@ -301,7 +303,7 @@ class BatchSim:
         self._sensors = _Sensors(model, index)
         self._chunks = [list(range(i, n, self.threads)) for i in range(self.threads)]
         self.diverged = np.zeros(n, bool)
-        self.force = np.zeros(n)          # total hand → object normal force after the last frame, N
+        self.force = np.zeros(n)          # total hand → object normal force of the last frame's read-out, N
         self.n_contacts = np.zeros(n, int)
         self.tip_force = np.zeros((n, 5))  # per fingertip link, N
         self._is_hand = np.zeros(model.ngeom, bool)
@@ -489,7 +491,7 @@ class BatchSim:
             self.physics_s += time.perf_counter() - start
         return state, sens
 
-    def _rollout(self, ctrl, mpos, mquat, path_pos, path_quat) -> None:
+    def _rollout(self, ctrl, path_pos, path_quat) -> None:
         m = self.model
         init, warm0 = self.state.copy(), self.warmstart.copy()
         S = self.substeps
@@ -524,9 +526,12 @@ class BatchSim:
         """The read-out of copies `envs` the sensors cannot answer for: their frame again with
         `mj_step` from the frame's start state `init` and warm start `warm0` through the substep
         controls `path` (n, substeps, ncontrol), the same steps `mujoco.rollout` took, after
-        which `MjData` holds the last substep's contacts and sites."""
+        which `MjData` holds the last substep's contacts and sites. Costs the frame's physics again
+        for each such copy, in the calling thread (`restepped` counts them): rare with the
+        scene's sensors (an overflow of their contact slots), every frame without them."""
         m = self.model
         nu = m.nu
+        self.restepped += len(envs)
         for e in envs:
             d = self.datas[e]
             mujoco.mj_setState(m, d, init[e], self._spec)
@@ -539,7 +544,7 @@ class BatchSim:
             self._contacts(e)
             self._read_sites(e)
 
-    def _warp_frame(self, ctrl, mpos, mquat, path_pos, path_quat) -> None:
+    def _warp_frame(self, ctrl, path_pos, path_quat) -> None:
         nq, nv = self.model.nq, self.model.nv
         live = np.flatnonzero(~self.diverged)
         if len(live) == 0:
@@ -623,13 +628,13 @@ class BatchSim:
         (n, 3, 3) or unit wxyz quaternions (n, 4), and positions (n, 3)."""
         ctrl = np.asarray(ctrl, np.float64)
         wrist_rot = np.asarray(wrist_rot, np.float64)
-        mquat = wrist_rot if wrist_rot.shape[-1:] == (4,) else quats_of(wrist_rot)
+        mquat = wrist_rot if wrist_rot.ndim == 2 and wrist_rot.shape[1] == 4 else quats_of(wrist_rot)
         mpos = np.asarray(wrist_transl, np.float64)
         path_pos, path_quat = self.wrist_path(mpos, mquat)
         if self.stepper == "rollout":
-            self._rollout(ctrl, mpos, mquat, path_pos, path_quat)
+            self._rollout(ctrl, path_pos, path_quat)
         elif self.stepper == "warp":
-            self._warp_frame(ctrl, mpos, mquat, path_pos, path_quat)
+            self._warp_frame(ctrl, path_pos, path_quat)
         elif self._pool is None:
             self._run(range(self.n), ctrl, path_pos, path_quat)
         else:

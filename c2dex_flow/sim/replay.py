@@ -48,7 +48,8 @@ class Executed:
                 "max_force_n": float(np.nanmax(self.force)) if len(self.force) else 0.0}
 
 
-#: A residual: (env, frame k about to be executed) → (ctrl, wrist_rot, wrist_transl) targets.
+#: A residual: (env, frame k about to be executed) → (ctrl, wrist orientation (rotation
+#: matrices or wxyz quaternions, as `BatchSim.step` takes), wrist_transl) targets.
 Driver = Callable[[BatchSim, int], tuple[np.ndarray, np.ndarray, np.ndarray]]
 
 

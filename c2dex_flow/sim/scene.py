@@ -33,11 +33,12 @@ Contact and solver settings (`SceneConfig`, documented in docs/sim.md):
   distances are the proxies' (`collision="description"`: the description's primitives,
   which differ from the proxies by up to the sphere valleys and a box's corners, mm).
 
-Read-out sensors (`sensors=True`, no effect on the physics; `BatchSim` reads them from
-`mujoco.rollout`'s sensor output instead of a per-copy `mj_forward`): `c2dex_hand` (contact:
-the hand's subtree vs the object, `CONTACT_SLOTS` contacts of "found force"), `c2dex_tip_<f>`
-(contact: fingertip link of finger f vs the object, `TIP_SLOTS` contacts), `c2dex_kp_<f>`
-(framepos of the fingertip keypoint site), f = thumb … little where the hand has that site.
+Read-out sensors (`sensors=True`, no effect on the physics; `BatchSim` reads the frame's last
+substep's from `mujoco.rollout`'s sensor output instead of stepping each copy's `MjData`):
+`c2dex_hand` (contact: the hand's subtree vs the object, `CONTACT_SLOTS` contacts of "found
+force"), `c2dex_tip_<f>` (contact: fingertip link of finger f vs the object, `TIP_SLOTS`
+contacts), `c2dex_kp_<f>` (framepos of the fingertip keypoint site), f = thumb … little where
+the hand has that site.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ import trimesh
 
 GRAVITY = 9.81  # m/s²
 FINGERS = ("thumb", "index", "middle", "ring", "little")
-CONTACT_SLOTS = 32  # hand–object contacts a `c2dex_hand` sensor reports (more: BatchSim's mj_forward)
+CONTACT_SLOTS = 32  # hand–object contacts a `c2dex_hand` sensor reports (more: BatchSim re-steps)
 TIP_SLOTS = 16      # per fingertip link
 
 

@@ -8,7 +8,8 @@ substep the wrist's mocap target, steps all worlds `substeps` times with `mujoco
 reads the states back, the final ones and those before the last substep. Contact forces and
 fingertip sites are then read on the host from a CPU forward pass of the latter with the last
 substep's targets (`BatchSim._settle`): the forward pass of the frame's last step, which the CPU
-steppers read, so every reader returns the same quantities.
+steppers read, so every reader returns the same quantities (to float32, and to the solver's
+tolerance: the host pass starts from the copy's stored warm start, which Warp does not update).
 
 Warp computes in float32: a copy's rollout equals the CPU stepper's to about 1e-5 m over a few
 hundred steps on the test scenes (tests/test_sim_warp.py), not bit for bit. The device is CUDA
