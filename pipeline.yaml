@@ -16,6 +16,7 @@ datasets:
   synth3_accept7: {adapter: synthetic, root: data/accept7}    # docs/tuning.md: synthhoi-v3 (seed 777), acceptance of the refiner's budget
   synth3_accept8: {adapter: synthetic, root: data/accept8}    # docs/tuning.md: synthhoi-v3 (seed 888), the `palm` variant and the wrist's stiffness (oracle)
   synth3_accept9: {adapter: synthetic, root: data/accept9}    # docs/tuning.md: synthhoi-v3 (seed 999), the 3 ms timestep with the planner
+  synth3_accept10: {adapter: synthetic, root: data/accept10}  # docs/tuning.md: synthhoi-v3 (seed 1010), the stiffer wrist weld with the planner
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
     root: data/dexycb
