@@ -452,12 +452,8 @@ class BatchSim:
             if self.diverged[e]:
                 continue
             d = self.datas[e]
-            d.ctrl[:] = ctrl[e]
             before = d.warning[bad].number
-            for j in range(self.substeps):
-                d.mocap_pos[0] = path_pos[e, j]
-                d.mocap_quat[0] = path_quat[e, j]
-                mujoco.mj_step(m, d)
+            self._step_frame(d, ctrl[e], path_pos[e], path_quat[e])
             self._contacts(e)
             mujoco.mj_getState(m, d, self.state[e], self._spec)
             self.warmstart[e] = d.qacc_warmstart
@@ -465,6 +461,16 @@ class BatchSim:
             if (d.warning[bad].number != before or not np.isfinite(d.qpos).all()
                     or not np.isfinite(d.qvel).all() or np.abs(d.qvel).max() > self.cfg.max_speed):
                 self.diverged[e] = True
+
+    def _step_frame(self, d: mujoco.MjData, ctrl: np.ndarray, path_pos: np.ndarray,
+                    path_quat: np.ndarray) -> None:
+        """One copy's frame with `mj_step`: servo targets `ctrl` (nu,), the wrist's mocap target
+        per substep `path_pos` (S, 3), `path_quat` (S, 4)."""
+        d.ctrl[:] = ctrl
+        for j in range(self.substeps):
+            d.mocap_pos[0] = path_pos[j]
+            d.mocap_quat[0] = path_quat[j]
+            mujoco.mj_step(self.model, d)
 
     def _roll(self, init: np.ndarray, warmstart: np.ndarray, control: np.ndarray, nstep: int,
               sensors: bool) -> tuple[np.ndarray, np.ndarray | None]:
@@ -520,27 +526,22 @@ class BatchSim:
             return
         rest = self._read_sensors(live, sens[live, -1]) if sensing else live
         if len(rest):
-            self._resimulate(rest, init, warm0, path)
+            self._resimulate(rest, init, warm0, ctrl, path_pos, path_quat)
 
-    def _resimulate(self, envs, init: np.ndarray, warm0: np.ndarray, path: np.ndarray) -> None:
+    def _resimulate(self, envs, init: np.ndarray, warm0: np.ndarray, ctrl: np.ndarray,
+                    path_pos: np.ndarray, path_quat: np.ndarray) -> None:
         """The read-out of copies `envs` the sensors cannot answer for: their frame again with
-        `mj_step` from the frame's start state `init` and warm start `warm0` through the substep
-        controls `path` (n, substeps, ncontrol), the same steps `mujoco.rollout` took, after
+        `mj_step` from the frame's start state `init` and warm start `warm0` through the same
+        targets (`step`'s), the same steps `mujoco.rollout` took, after
         which `MjData` holds the last substep's contacts and sites. Costs the frame's physics again
         for each such copy, in the calling thread (`restepped` counts them): rare with the
         scene's sensors (an overflow of their contact slots), every frame without them."""
-        m = self.model
-        nu = m.nu
         self.restepped += len(envs)
         for e in envs:
             d = self.datas[e]
-            mujoco.mj_setState(m, d, init[e], self._spec)
+            mujoco.mj_setState(self.model, d, init[e], self._spec)
             d.qacc_warmstart[:] = warm0[e]
-            for j in range(self.substeps):
-                d.ctrl[:] = path[e, j, :nu]
-                d.mocap_pos[0] = path[e, j, nu:nu + 3]
-                d.mocap_quat[0] = path[e, j, nu + 3:nu + 7]
-                mujoco.mj_step(m, d)
+            self._step_frame(d, ctrl[e], path_pos[e], path_quat[e])
             self._contacts(e)
             self._read_sites(e)
 
