@@ -17,6 +17,7 @@ datasets:
   synth3_accept8: {adapter: synthetic, root: data/accept8}    # docs/tuning.md: synthhoi-v3 (seed 888), the `palm` variant and the wrist's stiffness (oracle)
   synth3_accept9: {adapter: synthetic, root: data/accept9}    # docs/tuning.md: synthhoi-v3 (seed 999), the 3 ms timestep with the planner
   synth3_accept10: {adapter: synthetic, root: data/accept10}  # docs/tuning.md: synthhoi-v3 (seed 1010), the stiffer wrist weld with the planner
+  synth3_accept11: {adapter: synthetic, root: data/accept11}  # docs/tuning.md: synthhoi-v3 (seed 1111, 30 seqs), the full-profile `make tables` (issue 21)
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
     root: data/dexycb
