@@ -85,6 +85,8 @@ params:
            approach_frames: 0, clearance: 0.01}   # servo targets that grip (sim/grip.py; margin,
                                                     # ramp, approach: v3 dev, docs/tuning.md)
     select: true           # rl_refine keeps the open-loop run where it follows the reconstruction better
+    human: {piece_mass: 0.05, weld_stiffness: 10000.0, weld_damping: 100.0, press: 0.005,
+           gate: 0.005}     # human_exec's welded hand pieces (sim/human.py; a diagnosis, docs/sim.md)
     backend: mujoco        # the refiner's batched copies (PPO's envs, CEM's samples): mujoco (CPU, mujoco.rollout)
                            # | warp (MuJoCo Warp, CUDA where present; pip install '.[warp]'; sim/warp_stepper.py)
     refine: cem            # rl_refine's refiner: cem (receding-horizon CEM, sim/plan.py; dev: docs/tuning.md) | ppo
@@ -348,6 +350,10 @@ tasks:
   static_exec:
     fn: tasks/sim.py:static_exec
     inputs: [source, ground_truth]
+  human_exec:             # the human's own hand, kinematic, in the same physics (sim/human.py)
+    fn: tasks/sim.py:human_exec
+    inputs: [source, ground_truth, gt_convex]
+    params: [sim.scene, sim.human, hand.mano_dir]
   oracle_replay:
     fn: tasks/sim.py:oracle_replay
     inputs: [source, gt_retarget_solve, ground_truth, gt_convex]
@@ -467,6 +473,7 @@ checks:
           curriculum_term: {min: 0}}
     refine: {choices: [ppo, cem]}
     backend: {choices: [mujoco, warp]}
+    human: {piece_mass: {above: 0}, weld_stiffness: {above: 0}, weld_damping: {above: 0}, press: {min: 0}, gate: {min: 0}}
     cem: {samples: {min: 1}, horizon: {min: 1}, commit: {min: 1}, iterations: {min: 1}, elites: {min: 1},
           knots: {min: 1}, threads: {min: 1}, std: {above: 0}, min_std: {above: 0}, budget: {min: 1}}
   arm: {robot: {choices: [g1]}, waist: {choices: [locked, free]}, velocity_scale: {above: 0, max: 1},

@@ -21,6 +21,8 @@ from c2dex_tasks.objects import read_parts
 from c2dex_tasks.provenance import generator
 
 from c2dex_flow.geometry import ObjectModel
+from c2dex_flow.hand import load_track_hand
+from c2dex_flow.hand.trajectory import trajectory_vertices
 from c2dex_flow.io.executed import Commands, write_commands, write_executed
 from c2dex_flow.io.hoi import read_held_labels, read_hoi
 from c2dex_flow.io.robot_traj import read_robot_traj
@@ -48,6 +50,7 @@ from c2dex_flow.sim.grip import (
     plan_grasp,
     reconstructed_mass,
 )
+from c2dex_flow.sim.human import HumanHandPhysics, human_execution
 from c2dex_flow.sim.plan import PlannerConfig, execute, plan_until_tracked
 from c2dex_flow.sim.ppo import PPOConfig, rollout, select_execution, tracking_error, tracks, train_residual
 from c2dex_flow.sim.rl_env import EnvConfig
@@ -175,6 +178,26 @@ def static_exec(ctx):
     values = judge(rot, transl, (gt, held))
     _write_metrics(ctx, {"replay": values, "rl": values}, "static")
     ctx.out.info.update(values)
+
+
+def human_exec(ctx):
+    """The human's own hand, welded to the truth in the execution physics, scored like every
+    execution (diagnosis: can the truth's grasp carry the object? sim/human.py, docs/sim.md)."""
+    gt, held = _truth(ctx)
+    hand = load_track_hand(gt.hand.backend, gt.hand.side, ctx.params["hand.mano_dir"], ctx.root)
+    vertices = trajectory_vertices(hand, gt.hand)
+    frames = np.flatnonzero(held)
+    ref = int(frames[len(frames) // 2]) if len(frames) else 0    # the pieces' shapes: mid-hold
+    scene = SceneConfig(**ctx.params["sim.scene"])
+    weights = hand.weights.detach().cpu().numpy()
+    with torch_threads(1):
+        sdf = ObjectModel.from_trimesh(gt.object.mesh).sdf
+        rep = human_execution(vertices, weights, ref, read_parts(ctx.input("gt_convex")), gt.object.poses,
+                              held, sdf, gt.gravity, gt.fps, scene, gt.object.name,
+                              HumanHandPhysics(**ctx.params["sim.human"]))
+    values = judge(rep.obj_rot, rep.obj_transl, (gt, held), rep.valid, rep.force, rep.n_contacts)
+    _write_metrics(ctx, {"replay": values}, "human")
+    ctx.out.info.update({"stage": "replay", "fit_residual_mm": round(1000 * rep.fit_residual_m, 2), **values})
 
 
 def _curve_png(path, curve, xlabel: str = "PPO iteration", ylabel: str = "mean reward per step") -> None:

@@ -228,6 +228,58 @@ def scene_xml(hand, parts: list[trimesh.Trimesh], pose0: np.ndarray, gravity_dir
     return ET.tostring(root, encoding="unicode")
 
 
+# `check_scene_inputs` and `add_world` repeat the checks and the world of `scene_xml` for the human
+# hand's scene (sim/human.py); `scene_xml` is to call them once the running full-profile tables
+# are cached (editing it now would re-key every cached execution; docs/sim.md).
+def check_scene_inputs(parts: list[trimesh.Trimesh], pose0: np.ndarray, gravity_dir: np.ndarray
+                       ) -> np.ndarray:
+    """The gravity direction (3,) as floats, after checking the object's parts and pose."""
+    if not parts:
+        raise ValueError("scene: the object has no convex parts")
+    if not np.isfinite(pose0).all():
+        raise ValueError("scene: the object's initial pose contains NaN or inf")
+    g = np.asarray(gravity_dir, np.float64)
+    if g.shape != (3,) or not np.isfinite(g).all() or np.linalg.norm(g) < 1e-9:
+        raise ValueError(f"scene: gravity direction {g.tolist()} is not a finite non-zero 3-vector")
+    return g
+
+
+def add_world(root: ET.Element, parts: list[trimesh.Trimesh], pose0: np.ndarray, g: np.ndarray,
+              cfg: SceneConfig, object_name: str | None) -> None:
+    """Everything of the scene but the hand, into the MJCF `root`: the physics options (replacing
+    any), the free object and the table. Shared by the robot's scene and the human hand's
+    (`sim/human.py`), so both run the same physics."""
+    for old in root.findall("option"):
+        root.remove(old)
+    gravity = _floats(GRAVITY * g / np.linalg.norm(g))
+    option = ET.Element("option", timestep=f"{cfg.timestep:.9g}", gravity=gravity,
+                        cone="elliptic", impratio=f"{cfg.impratio:.9g}", solver="Newton",
+                        iterations=str(cfg.iterations), integrator="implicitfast")
+    root.insert(1, option)
+    asset = root.find("asset")
+    if asset is None:
+        asset = ET.Element("asset")
+        root.insert(2, asset)
+    world = root.find("worldbody")
+    if world is None:
+        world = ET.SubElement(root, "worldbody")
+    friction = f"{cfg.friction:.9g} {cfg.torsional:.9g} {cfg.rolling:.9g}"
+    body = ET.SubElement(world, "body", name="object", pos=_floats(pose0[:3, 3]),
+                         quat=_floats(quat_wxyz(pose0[:3, :3])))
+    ET.SubElement(body, "freejoint", name="object_free")
+    density = object_density(parts, object_name, cfg)
+    for k, part in enumerate(parts):
+        ET.SubElement(asset, "mesh", name=f"object_part{k}", vertex=_floats(part.vertices))
+        ET.SubElement(body, "geom", name=f"object_part{k}", type="mesh", mesh=f"object_part{k}",
+                      density=f"{density:.9g}", friction=friction, condim="4", priority="1",
+                      contype="1", conaffinity="1", rgba="0.9 0.6 0.2 1")
+    if cfg.table:
+        point, normal = table_plane(parts, pose0, g)
+        ET.SubElement(world, "geom", name="table", type="plane", size="0 0 0.01", pos=_floats(point),
+                      quat=_floats(_plane_quat(normal)), friction=f"{cfg.table_friction:.9g} 0.005 0.0001",
+                      condim="3", priority="1", contype="1", conaffinity="1", rgba="0.5 0.5 0.5 1")
+
+
 @dataclass
 class SceneIndex:
     """Addresses in a compiled scene model."""
