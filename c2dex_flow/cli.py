@@ -136,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--objects", nargs="*", default=[], help="catalogue names (default: all)")
     synth.add_argument("--min-frames", type=int, default=60)
     synth.add_argument("--max-frames", type=int, default=150)
-    synth.add_argument("--generator", choices=["synthhoi-v1", "synthhoi-v2", "synthhoi-v3"],
+    synth.add_argument("--generator", choices=["synthhoi-v1", "synthhoi-v2", "synthhoi-v3", "synthhoi-v4"],
                        default="synthhoi-v3",
                        help="generator version (docs/synthetic.md); synthhoi-v1/v2: the earlier benchmarks")
     synth.add_argument("--no-contact", action="store_true",

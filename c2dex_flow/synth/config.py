@@ -7,7 +7,10 @@ Three generator versions (docs/synthetic.md):
                viewpoints all round the object, perception smoothing ≠ the method's;
   synthhoi-v3  the default: v2's perception noise, with manipulation over most of the
                sequence (long lifts and carries, rotations, holds, some place-and-release)
-               and grasps that hold the object in the simulation-displacement test.
+               and grasps that hold the object in the simulation-displacement test;
+  synthhoi-v4  v3, keeping only sequences whose true hand, squeezed and welded to the truth,
+               carries the object through the motion in the execution physics
+               (`sim/human.py`; v3's 0.146 s SD lets through grasps no hand can carry).
 
 Every noise level and its source is listed in docs/synthetic.md; `medium` is calibrated to
 published errors of the upstream tools, `easy` halves it, `hard` multiplies it by 1.6 and
@@ -81,7 +84,7 @@ PRESETS: dict[str, NoiseLevels] = {
     "hard": NoiseLevels().scaled(1.6, outlier_prob=0.05),
 }
 
-GENERATORS = ("synthhoi-v1", "synthhoi-v2", "synthhoi-v3")
+GENERATORS = ("synthhoi-v1", "synthhoi-v2", "synthhoi-v3", "synthhoi-v4")
 DEFAULT_GENERATOR = "synthhoi-v3"
 
 
@@ -244,7 +247,7 @@ class SynthConfig:
     max_frames: int = 150
     objects: tuple[str, ...] = ()     # empty: the whole catalogue
     side: str = "right"
-    generator: str = DEFAULT_GENERATOR  # synthhoi-v1 | synthhoi-v2 | synthhoi-v3
+    generator: str = DEFAULT_GENERATOR  # synthhoi-v1 | synthhoi-v2 | synthhoi-v3 | synthhoi-v4
     no_contact: bool = False          # the hand approaches to a few cm and retreats, never touching
 
     def __post_init__(self) -> None:

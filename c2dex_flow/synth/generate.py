@@ -224,12 +224,14 @@ def generate_sequence(out_dir: Path, index: int, cfg: SynthConfig, hand=None) ->
     shape = torch.as_tensor(rng.normal(scale=0.5, size=10), dtype=torch.float32) * torch.tensor(
         [1, 1, 1, 1, 0, 0, 0, 0, 0, 0], dtype=torch.float32)  # hand size/finger length/thickness/spacing
     v1 = cfg.generator == "synthhoi-v1"
-    v3 = cfg.generator == "synthhoi-v3" and not cfg.no_contact  # v3's no-contact sequence is v2's
+    # v3's no-contact sequence is v2's; v4 is v3 with the carry check (sequence_v3.carries)
+    v3 = cfg.generator in ("synthhoi-v3", "synthhoi-v4") and not cfg.no_contact
     extra: dict = {}
     if v3:
         wrist = _rest_wrist(hand, shape)
         n_frames, rest = _scene(cfg, rng)
-        truth = make_truth_v3(hand, shape, obj_name, objects, wrist, rest, n_frames, cfg.fps, HOLD_V2, rng)
+        truth = make_truth_v3(hand, shape, obj_name, objects, wrist, rest, n_frames, cfg.fps, HOLD_V2, rng,
+                              carry=cfg.generator == "synthhoi-v4")
         obj_name, mesh, model = truth.obj_name, truth.mesh, truth.model
         grasp, motion = truth.grasp, truth.motion
         extra.update(truth.extra)

@@ -24,7 +24,7 @@ from .hand_geometry import hand_vertices, penetration_fn
 from .motion import Motion, script_motion_v2
 from .motion_v3 import ObjectPlan, hand_motion, plan_object_motion
 from .objects import CATALOG, object_mesh
-from .stability import HoldJudge, catalogue_parts, holding_grasp
+from .stability import DOWN, HoldJudge, catalogue_parts, holding_grasp
 
 MOTION_V3 = MotionV3()
 STABILITY_V3 = StabilityV3()
@@ -99,11 +99,39 @@ class _Rigid:
 _RIGID = _Rigid()
 
 
+def carries(hand, shape: torch.Tensor, motion: Motion, model: ObjectModel, parts: list[trimesh.Trimesh],
+            fps: float) -> dict:
+    """synthhoi-v4's check: the true hand's pieces, welded to the motion and squeezed
+    (`sim/human.py` with the pipeline's default `sim.scene` and `sim.human`), in the execution
+    physics; {"ok": lifted and relaxed success, and the numbers}. The evaluation's own metrics
+    judge it, against the motion's object poses."""
+    from ..metrics.contact import held_frames
+    from ..metrics.execution import execution_metrics, manipulation_metrics
+    from ..sim.human import human_execution
+    from ..sim.scene import SceneConfig
+
+    verts, _ = hand_vertices(hand, shape, motion)
+    held = held_frames(motion.object_poses, np.asarray(motion.held, bool))
+    frames = np.flatnonzero(held)
+    ref = int(frames[len(frames) // 2]) if len(frames) else 0
+    with torch_threads(1):
+        rep = human_execution(verts, hand.weights.detach().cpu().numpy(), ref, parts, motion.object_poses,
+                              held, model.sdf, DOWN, fps, SceneConfig(), model.name)
+    R, t = motion.object_poses[:, :3, :3], motion.object_poses[:, :3, 3]
+    success = execution_metrics(rep.obj_rot, rep.obj_transl, R, t, rep.valid)
+    manip = manipulation_metrics(rep.obj_rot, rep.obj_transl, R, t, DOWN, held, rep.force, rep.n_contacts)
+    lifted = bool(manip.lifted == 1.0)
+    relaxed = bool(success.success_relaxed == 1.0)
+    return {"ok": lifted and relaxed, "lifted": lifted, "success_relaxed": relaxed,
+            "carried_pct": round(float(manip.carried_pct), 2),
+            "peak_force_n": round(float(manip.peak_force_n), 2)}
+
+
 def make_truth_v3(hand, shape: torch.Tensor, obj_name: str, objects: tuple[str, ...], wrist: np.ndarray,
                   rest: np.ndarray, n_frames: int, fps: float, hold: HoldV2,
-                  rng: np.random.Generator) -> TruthV3:
+                  rng: np.random.Generator, carry: bool = False) -> TruthV3:
     """Object, holding grasp and motion of one v3 sequence (raises RuntimeError if no object
-    of `objects` gets a grasp that holds)."""
+    of `objects` gets a grasp that holds); `carry` (synthhoi-v4): also one that `carries`."""
     cfg = STABILITY_V3
     for _ in range(len(objects)):
         mesh = object_mesh(obj_name)
@@ -128,6 +156,9 @@ def make_truth_v3(hand, shape: torch.Tensor, obj_name: str, objects: tuple[str, 
             if out is None:
                 continue
             motion, info, frames, sds = out
+            carried = carries(hand, shape, motion, model, judge.parts, fps) if carry else None
+            if carried is not None and not carried["ok"]:
+                continue
             stability = {"sd_m": sds, "sd_frames": frames, "sd_mean_m": float(np.mean(sds)),
                          "sd_max_m": float(np.max(sds)), "press_depth_m": press_depth, "attempts": attempt,
                          "frame": "world (table), gravity -z", "sd_frame_limit_m": cfg.sd_frame_limit_m,
@@ -135,4 +166,5 @@ def make_truth_v3(hand, shape: torch.Tensor, obj_name: str, objects: tuple[str, 
             return TruthV3(obj_name, mesh, model, pressed, motion,
                            {"hold": info, "motion": plan.info, "stability": stability})
         obj_name = objects[(objects.index(obj_name) + 1) % len(objects)]
-    raise RuntimeError(f"no object of {', '.join(objects)} got a grasp that holds it")
+    raise RuntimeError(f"no object of {', '.join(objects)} got a grasp that holds it"
+                       + (" and carries it" if carry else ""))
