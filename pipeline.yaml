@@ -18,6 +18,8 @@ datasets:
   synth3_accept9: {adapter: synthetic, root: data/accept9}    # docs/tuning.md: synthhoi-v3 (seed 999), the 3 ms timestep with the planner
   synth3_accept10: {adapter: synthetic, root: data/accept10}  # docs/tuning.md: synthhoi-v3 (seed 1010), the stiffer wrist weld with the planner
   synth3_accept11: {adapter: synthetic, root: data/accept11}  # docs/tuning.md: synthhoi-v3 (seed 1111, 30 seqs), the full-profile `make tables` (issue 21)
+  synth4_dev: {adapter: synthetic, root: data/dev4}            # docs/tuning.md: synthhoi-v4 dev set (seed 4111)
+  synth4_accept: {adapter: synthetic, root: data/accept4_1}   # docs/tuning.md: synthhoi-v4 (seed 4222), issue 20's acceptance on v4
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
     root: data/dexycb

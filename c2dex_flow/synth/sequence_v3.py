@@ -163,6 +163,8 @@ def make_truth_v3(hand, shape: torch.Tensor, obj_name: str, objects: tuple[str, 
                          "sd_max_m": float(np.max(sds)), "press_depth_m": press_depth, "attempts": attempt,
                          "frame": "world (table), gravity -z", "sd_frame_limit_m": cfg.sd_frame_limit_m,
                          "sd_mean_limit_m": cfg.sd_mean_limit_m}
+            if carried is not None:
+                stability["carry"] = carried
             return TruthV3(obj_name, mesh, model, pressed, motion,
                            {"hold": info, "motion": plan.info, "stability": stability})
         obj_name = objects[(objects.index(obj_name) + 1) % len(objects)]
