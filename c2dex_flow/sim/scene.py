@@ -183,54 +183,19 @@ def scene_xml(hand, parts: list[trimesh.Trimesh], pose0: np.ndarray, gravity_dir
     """MJCF text of the scene: `hand` (a RobotHand), object `parts` in the object frame at
     `pose0` (4, 4) object → world, `gravity_dir` (3,) in that world; `sensors`: the read-out
     sensors (see module); `object_name`: its YCB id, for its published mass."""
-    if not parts:
-        raise ValueError("scene: the object has no convex parts")
-    if not np.isfinite(pose0).all():
-        raise ValueError("scene: the object's initial pose contains NaN or inf")
-    g = np.asarray(gravity_dir, np.float64)
-    if g.shape != (3,) or not np.isfinite(g).all() or np.linalg.norm(g) < 1e-9:
-        raise ValueError(f"scene: gravity direction {g.tolist()} is not a finite non-zero 3-vector")
+    g = check_scene_inputs(parts, pose0, gravity_dir)
     root = ET.fromstring(hand_mjcf(hand, cfg))
     for weld in root.iter("weld"):
         if weld.get("body1", "").endswith("_mocap"):
             weld.set("solref", f"{cfg.weld_timeconst:.9g} 1")
     if cfg.collision == "proxies":
         _proxy_geoms(root, hand)
-    for old in root.findall("option"):
-        root.remove(old)
-    gravity = _floats(GRAVITY * g / np.linalg.norm(g))
-    option = ET.Element("option", timestep=f"{cfg.timestep:.9g}", gravity=gravity,
-                        cone="elliptic", impratio=f"{cfg.impratio:.9g}", solver="Newton",
-                        iterations=str(cfg.iterations), integrator="implicitfast")
-    root.insert(1, option)
-    asset = root.find("asset")
-    if asset is None:
-        asset = ET.Element("asset")
-        root.insert(2, asset)
-    world = root.find("worldbody")
-    friction = f"{cfg.friction:.9g} {cfg.torsional:.9g} {cfg.rolling:.9g}"
-    body = ET.SubElement(world, "body", name="object", pos=_floats(pose0[:3, 3]),
-                         quat=_floats(quat_wxyz(pose0[:3, :3])))
-    ET.SubElement(body, "freejoint", name="object_free")
-    density = object_density(parts, object_name, cfg)
-    for k, part in enumerate(parts):
-        ET.SubElement(asset, "mesh", name=f"object_part{k}", vertex=_floats(part.vertices))
-        ET.SubElement(body, "geom", name=f"object_part{k}", type="mesh", mesh=f"object_part{k}",
-                      density=f"{density:.9g}", friction=friction, condim="4", priority="1",
-                      contype="1", conaffinity="1", rgba="0.9 0.6 0.2 1")
-    if cfg.table:
-        point, normal = table_plane(parts, pose0, g)
-        ET.SubElement(world, "geom", name="table", type="plane", size="0 0 0.01", pos=_floats(point),
-                      quat=_floats(_plane_quat(normal)), friction=f"{cfg.table_friction:.9g} 0.005 0.0001",
-                      condim="3", priority="1", contype="1", conaffinity="1", rgba="0.5 0.5 0.5 1")
+    add_world(root, parts, pose0, g, cfg, object_name)
     if sensors:
         _add_sensors(root, hand.description.root)
     return ET.tostring(root, encoding="unicode")
 
 
-# `check_scene_inputs` and `add_world` repeat the checks and the world of `scene_xml` for the human
-# hand's scene (sim/human.py); `scene_xml` is to call them once the running full-profile tables
-# are cached (editing it now would re-key every cached execution; docs/sim.md).
 def check_scene_inputs(parts: list[trimesh.Trimesh], pose0: np.ndarray, gravity_dir: np.ndarray
                        ) -> np.ndarray:
     """The gravity direction (3,) as floats, after checking the object's parts and pose."""
