@@ -120,8 +120,9 @@ def test_v1_reference_sees_small_local_changes(v1_dir, tmp_path):
 
 def test_generator_is_validated():
     with pytest.raises(ValueError, match="generator must be one of"):
-        SynthConfig(generator="synthhoi-v4")
+        SynthConfig(generator="synthhoi-v5")
     assert SynthConfig().generator == "synthhoi-v3"
+    assert SynthConfig(generator="synthhoi-v4").generator == "synthhoi-v4"
     assert SynthConfig(generator="synthhoi-v2").generator == "synthhoi-v2"
 
 
