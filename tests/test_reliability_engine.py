@@ -298,6 +298,16 @@ def test_item15_checks_section(toy):
         load_pipeline(toy.root / "pipeline.yaml")
 
 
+def test_item15_every_refused_value_is_named_at_once(toy):
+    checks = "checks: {load.repeat: {min: 1}, combine.offset: {above: 0}}\n"
+    toy.edit("pipeline.yaml", "defaults:", checks + "defaults:")
+    with pytest.raises(PipelineError) as err:
+        load_pipeline(toy.root / "pipeline.yaml", ["load.repeat=-5", "combine.offset=-1"])
+    message = str(err.value)
+    assert "\n" not in message
+    assert "load.repeat: must be ≥ 1, got -5" in message and "combine.offset: must be > 0, got -1" in message
+
+
 @pytest.mark.parametrize("jobs", ["0", "-3", "two"])
 def test_item15_bad_job_counts_are_refused(toy, jobs):
     proc = toy.c2dex("run", "-j", jobs, check=False)

@@ -205,8 +205,12 @@ def check_items(raw: Mapping[str, Any]) -> list[tuple[str, Any]]:
 
 
 def apply_checks(where: str, tree: Mapping[str, Any], checks: tuple[Check, ...]) -> None:
-    """PipelineError `<where>: <key>: must be ≥ 1, got -5` for the first value a check refuses."""
+    """PipelineError `<where>: <key>: must be ≥ 1, got -5` naming every value a check refuses
+    (`; `-separated, one line), so that one run shows all of them."""
+    problems = []
     for check in checks:
         problem = check.problem(lookup(tree, check.key))
         if problem is not None:
-            raise PipelineError(f"{where}: {check.key}: {problem}")
+            problems.append(f"{check.key}: {problem}")
+    if problems:
+        raise PipelineError(f"{where}: {'; '.join(problems)}")
