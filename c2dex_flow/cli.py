@@ -12,6 +12,7 @@ from .flow.config import find_pipeline, load_pipeline
 from .flow.errors import PipelineError
 from .flow.logs import said_once
 from .runtime import log_to_stderr
+from .synth.config import DEFAULT_GENERATOR, GENERATORS
 
 
 def _positive_int(text: str) -> int:
@@ -136,8 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     synth.add_argument("--objects", nargs="*", default=[], help="catalogue names (default: all)")
     synth.add_argument("--min-frames", type=int, default=60)
     synth.add_argument("--max-frames", type=int, default=150)
-    synth.add_argument("--generator", choices=["synthhoi-v1", "synthhoi-v2", "synthhoi-v3", "synthhoi-v4"],
-                       default="synthhoi-v3",
+    synth.add_argument("--generator", choices=GENERATORS, default=DEFAULT_GENERATOR,
                        help="generator version (docs/synthetic.md); synthhoi-v1/v2: the earlier benchmarks")
     synth.add_argument("--no-contact", action="store_true",
                        help="the hand comes to a few cm of the object and retreats, never touching it")

@@ -186,13 +186,11 @@ def human_exec(ctx):
     gt, held = _truth(ctx)
     hand = load_track_hand(gt.hand.backend, gt.hand.side, ctx.params["hand.mano_dir"], ctx.root)
     vertices = trajectory_vertices(hand, gt.hand)
-    frames = np.flatnonzero(held)
-    ref = int(frames[len(frames) // 2]) if len(frames) else 0    # the pieces' shapes: mid-hold
     scene = SceneConfig(**ctx.params["sim.scene"])
     weights = hand.weights.detach().cpu().numpy()
     with torch_threads(1):
         sdf = ObjectModel.from_trimesh(gt.object.mesh).sdf
-        rep = human_execution(vertices, weights, ref, read_parts(ctx.input("gt_convex")), gt.object.poses,
+        rep = human_execution(vertices, weights, read_parts(ctx.input("gt_convex")), gt.object.poses,
                               held, sdf, gt.gravity, gt.fps, scene, gt.object.name,
                               HumanHandPhysics(**ctx.params["sim.human"]))
     values = judge(rep.obj_rot, rep.obj_transl, (gt, held), rep.valid, rep.force, rep.n_contacts)

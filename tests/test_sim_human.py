@@ -80,7 +80,7 @@ def test_press_moves_near_pieces_inward_in_held_frames_only():
     weights[:20, 0] = weights[20:, 1] = 1.0
     motion = piece_motion(verts, weights, ref=0)
     held = np.array([False, True, True])
-    pressed = press_into(motion, verts, weights, np.tile(np.eye(4), (3, 1, 1)), held, _box_sdf(half),
+    pressed = press_into(motion, verts, np.tile(np.eye(4), (3, 1, 1)), held, _box_sdf(half),
                          depth=0.004, gate=0.005)
     moved = pressed.pos - motion.pos
     np.testing.assert_allclose(moved[0], 0.0)                              # not held
@@ -99,7 +99,7 @@ def _pinch(T: int, lift: float, touch: float) -> PieceMotion:
         pos[:, k, 0] = side * (0.02 + 0.005 + gap)
         pos[:, k, 2] = 0.02 + rise
     quat = np.tile([1.0, 0, 0, 0], (T, 2, 1))
-    return PieceMotion([plate, plate], pos, quat, 0.0)
+    return PieceMotion([np.arange(8), np.arange(8, 16)], [plate, plate], pos, quat, 0.0)
 
 
 @pytest.mark.parametrize("press, lifted", [(0.004, True), (0.0, False)])
@@ -114,13 +114,10 @@ def test_welded_pieces_carry_a_box_only_when_they_squeeze(press, lifted):
     motion = _pinch(T, lift=0.1, touch=0.0005)     # a pose that almost touches, as a kinematic copy does
     held = np.arange(T) >= T // 4
     # the squeeze, as press_into computes it from each plate's vertices
-    verts = np.concatenate([np.einsum("ij,nj->ni", np.eye(3), motion.shapes[k])[None] + motion.pos[:, k, None]
-                            for k in range(2)], axis=1)
-    weights = np.zeros((len(verts[0]), 2))
-    weights[:8, 0] = weights[8:, 1] = 1.0
+    verts = np.concatenate([motion.shapes[k][None] + motion.pos[:, k, None] for k in range(2)], axis=1)
     poses = np.tile(pose0, (T, 1, 1))
     poses[:, 2, 3] += np.clip((np.arange(T) - T / 4) / (T / 2), 0, 1) * 0.1
-    pressed = press_into(motion, verts, weights, poses, held, _box_sdf(half), press, 0.005)
+    pressed = press_into(motion, verts, poses, held, _box_sdf(half), press, 0.005)
     model = mujoco.MjModel.from_xml_string(human_scene_xml(pressed, [box], pose0, DOWN, SceneConfig()))
     rep = replay_human(model, pressed, fps=30.0)
     assert rep.valid

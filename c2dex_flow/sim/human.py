@@ -25,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from ..hand.fit import kabsch
+from ..io.poses import matrix_to_quat_wxyz
 from .displacement import hand_pieces
 from .scene import SceneConfig, _floats, add_world, check_scene_inputs
 
@@ -54,6 +56,7 @@ class HumanHandPhysics:
 class PieceMotion:
     """The hand's convex pieces as rigid bodies: shapes in their own frames and their poses."""
 
+    pieces: list[np.ndarray]   # per piece the hand mesh's vertex indices (`hand_pieces`)
     shapes: list[np.ndarray]   # per piece (n_k, 3) vertices in the piece's frame, m
     pos: np.ndarray            # (T, P, 3) piece frame origin in the world, m
     quat: np.ndarray           # (T, P, 4) wxyz piece → world
@@ -72,23 +75,6 @@ class HumanReplay:
     fit_residual_m: float
 
 
-def _kabsch(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """(T, 3, 3) rotations R minimising |R src − dst| for centred (n, 3) src and (T, n, 3) dst."""
-    H = np.einsum("ni,tnj->tij", src, dst)
-    U, _, Vt = np.linalg.svd(H)
-    d = np.sign(np.linalg.det(np.einsum("tij,tjk->tik", U, Vt)))
-    D = np.tile(np.eye(3), (len(dst), 1, 1))
-    D[:, 2, 2] = d
-    return np.einsum("tji,tjk,tkl->til", Vt, D, np.transpose(U, (0, 2, 1)))
-
-
-def _quat_wxyz(R: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    xyzw = Rotation.from_matrix(R).as_quat()
-    return np.concatenate([xyzw[..., 3:], xyzw[..., :3]], axis=-1)
-
-
 def piece_motion(vertices: np.ndarray, weights: np.ndarray, ref: int) -> PieceMotion:
     """The rigid pieces of a hand mesh trajectory `vertices` (T, V, 3) with skinning `weights`
     (V, B), their shapes taken in frame `ref`."""
@@ -99,22 +85,23 @@ def piece_motion(vertices: np.ndarray, weights: np.ndarray, ref: int) -> PieceMo
         raise ValueError("human hand: the vertex trajectory contains NaN or inf")
     if not 0 <= ref < len(vertices):
         raise ValueError(f"human hand: reference frame {ref} outside 0..{len(vertices) - 1}")
+    pieces = hand_pieces(weights)
     shapes, pos, quat, residual = [], [], [], 0.0
-    for idx in hand_pieces(weights):
+    for idx in pieces:
         pts = vertices[:, idx]                          # (T, n, 3)
         centre = pts.mean(axis=1)                       # (T, 3)
         shape = pts[ref] - centre[ref]
-        R = _kabsch(shape, pts - centre[:, None])
+        R = kabsch(shape, pts)
         fitted = np.einsum("tij,nj->tni", R, shape) + centre[:, None]
         residual = max(residual, float(np.linalg.norm(fitted - pts, axis=-1).max()))
         shapes.append(shape)
         pos.append(centre)
-        quat.append(_quat_wxyz(R))
-    return PieceMotion(shapes, np.stack(pos, axis=1), np.stack(quat, axis=1), residual)
+        quat.append(matrix_to_quat_wxyz(R))
+    return PieceMotion(pieces, shapes, np.stack(pos, axis=1), np.stack(quat, axis=1), residual)
 
 
-def press_into(motion: PieceMotion, vertices: np.ndarray, weights: np.ndarray, object_poses: np.ndarray,
-               held: np.ndarray, sdf, depth: float, gate: float) -> PieceMotion:
+def press_into(motion: PieceMotion, vertices: np.ndarray, object_poses: np.ndarray, held: np.ndarray,
+               sdf, depth: float, gate: float) -> PieceMotion:
     """`motion` with, in every held frame, each piece that comes within `gate` (m) of the object
     moved `depth` (m) further in, along the inward normal at its closest vertex: the squeeze a
     hand adds to the pose it holds, which a kinematic copy of that pose lacks. `sdf(points (N, 3)
@@ -132,13 +119,13 @@ def press_into(motion: PieceMotion, vertices: np.ndarray, weights: np.ndarray, o
     (grad,) = torch.autograd.grad(phi.sum(), pts)
     phi = phi.detach().numpy().reshape(local.shape[:2])
     inward = -np.einsum("tij,tvj->tvi", R, grad.numpy().reshape(local.shape))        # world frame
-    for k, idx in enumerate(hand_pieces(weights)):
+    for k, idx in enumerate(motion.pieces):
         closest = idx[np.argmin(phi[:, idx], axis=1)]                                # (F,)
         near = phi[np.arange(len(frames)), closest] < gate
         n = inward[np.arange(len(frames)), closest]
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
         pos[frames[near], k] += depth * n[near]
-    return PieceMotion(motion.shapes, pos, motion.quat, motion.fit_residual_m)
+    return PieceMotion(motion.pieces, motion.shapes, pos, motion.quat, motion.fit_residual_m)
 
 
 def human_scene_xml(motion: PieceMotion, parts: list[trimesh.Trimesh], pose0: np.ndarray,
@@ -182,8 +169,8 @@ def replay_human(model, motion: PieceMotion, fps: float) -> HumanReplay:
     model.opt.timestep = 1.0 / (fps * substeps)
     data = mujoco.MjData(model)
     obj = model.body("object").id
-    obj_geoms = np.flatnonzero(model.geom_bodyid == obj)
-    hand_geoms = np.array([model.geom(f"hand_piece{k}").id for k in range(P)])
+    obj_geoms = set(np.flatnonzero(model.geom_bodyid == obj).tolist())
+    hand_geoms = {model.geom(f"hand_piece{k}").id for k in range(P)}
     mocap = np.array([model.body_mocapid[model.body(f"hand_piece{k}_target").id] for k in range(P)])
     data.mocap_pos[mocap] = motion.pos[0]
     data.mocap_quat[mocap] = motion.quat[0]
@@ -210,24 +197,27 @@ def replay_human(model, motion: PieceMotion, fps: float) -> HumanReplay:
         for i in range(data.ncon):
             c = data.contact[i]
             pair = {int(c.geom1), int(c.geom2)}
-            if pair & set(obj_geoms.tolist()) and pair & set(hand_geoms.tolist()):
+            if pair & obj_geoms and pair & hand_geoms:
                 mujoco.mj_contactForce(model, data, i, f6)
                 force[t] += f6[0]
                 count[t] += 1
     return HumanReplay(rot, transl, force, count, valid, motion.fit_residual_m)
 
 
-def human_execution(vertices: np.ndarray, weights: np.ndarray, ref: int, parts: list[trimesh.Trimesh],
+def human_execution(vertices: np.ndarray, weights: np.ndarray, parts: list[trimesh.Trimesh],
                     object_poses: np.ndarray, held: np.ndarray, sdf, gravity_dir: np.ndarray, fps: float,
                     cfg: SceneConfig, object_name: str | None = None,
                     hand: HumanHandPhysics | None = None) -> HumanReplay:
     """The whole replay of a hand mesh trajectory (T, V, 3) with skinning `weights` along the
     true object poses (T, 4, 4) (the first places it; the held frames (T,) and the object's `sdf`
-    place the squeeze): pieces, squeeze, scene, stepping."""
+    place the squeeze): pieces (their shapes from the middle held frame, frame 0 if none),
+    squeeze, scene, stepping."""
     import mujoco
 
     hand = hand or HumanHandPhysics()
-    motion = press_into(piece_motion(vertices, weights, ref), vertices, weights, object_poses, held, sdf,
+    frames = np.flatnonzero(held)
+    ref = int(frames[len(frames) // 2]) if len(frames) else 0
+    motion = press_into(piece_motion(vertices, weights, ref), vertices, object_poses, held, sdf,
                         hand.press, hand.gate)
     pose0 = object_poses[0]
     xml = human_scene_xml(motion, parts, pose0, gravity_dir, cfg, object_name, hand)

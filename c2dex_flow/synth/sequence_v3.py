@@ -112,10 +112,8 @@ def carries(hand, shape: torch.Tensor, motion: Motion, model: ObjectModel, parts
 
     verts, _ = hand_vertices(hand, shape, motion)
     held = held_frames(motion.object_poses, np.asarray(motion.held, bool))
-    frames = np.flatnonzero(held)
-    ref = int(frames[len(frames) // 2]) if len(frames) else 0
     with torch_threads(1):
-        rep = human_execution(verts, hand.weights.detach().cpu().numpy(), ref, parts, motion.object_poses,
+        rep = human_execution(verts, hand.weights.detach().cpu().numpy(), parts, motion.object_poses,
                               held, model.sdf, DOWN, fps, SceneConfig(), model.name)
     R, t = motion.object_poses[:, :3, :3], motion.object_poses[:, :3, 3]
     success = execution_metrics(rep.obj_rot, rep.obj_transl, R, t, rep.valid)
