@@ -20,6 +20,7 @@ datasets:
   synth3_accept11: {adapter: synthetic, root: data/accept11}  # docs/tuning.md: synthhoi-v3 (seed 1111, 30 seqs), the full-profile `make tables` (issue 21)
   synth4_dev: {adapter: synthetic, root: data/dev4}            # docs/tuning.md: synthhoi-v4 dev set (seed 4111)
   synth4_accept: {adapter: synthetic, root: data/accept4_1}   # docs/tuning.md: synthhoi-v4 (seed 4222), issue 20's acceptance on v4
+  synth4_accept2: {adapter: synthetic, root: data/accept4_2}  # docs/tuning.md: synthhoi-v4 (seed 4333), generated after the approach clearance was fixed on dev
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
     root: data/dexycb
@@ -146,6 +147,8 @@ params:
       use_contact: true    # false: "w/o CPL"
       lambda_palm: 0.0     # for execution (issue 20; off in the paper): the palm pad on the human palm's
       palm_surface: false  # stable contacts; and, in those frames, the active fingers onto the surface
+      approach_clearance: 0.01  # for execution (issue 20; 0 in the paper): the hand keeps this far (m)
+      approach_frames: 5        # off the object before and after its grasps, over so many frames (v3+v4 dev)
     # for execution (issue 20; c2dex_flow/retarget/opposition.py): the thumb's target moved where it
     # opposes the other active pads, when the human's targets score an opposition above `above`
     oppose: {enabled: false, above: 1.2, weight: 0.5, lead: 10, clearance: 0.01}
@@ -483,4 +486,5 @@ checks:
         sim: {kp_arm: {above: 0}, kd_arm: {above: 0}, kp_wrist: {above: 0}, kd_wrist: {above: 0},
               kp_waist: {above: 0}, kd_waist: {above: 0}}}
   report: {contact_radius: {above: 0}}
-  retarget: {method: {choices: [c2dex, anyteleop, dexpilot, geort]}, solve: {lambda_palm: {min: 0}}}
+  retarget: {method: {choices: [c2dex, anyteleop, dexpilot, geort]}, solve: {lambda_palm: {min: 0}, approach_clearance: {min: 0},
+                                                                 approach_frames: {min: 1}}}

@@ -170,6 +170,60 @@ def test_penetration_pushes_a_finger_out_of_a_box(box):
     assert out.info["terms"]["pene"] < 1e-6
 
 
+def test_approach_margin_widens_before_the_first_and_after_the_last_active_frame():
+    from c2dex_flow.retarget.solve import approach_margin
+
+    active = np.zeros(14, bool)
+    active[[4, 5, 8, 9]] = True          # a gap of two frames inside the grasp
+    m = approach_margin(active, SolveConfig(approach_clearance=0.01, approach_frames=2, pene_margin=0.001))
+    assert m == pytest.approx([0.011, 0.011, 0.011, 0.006, 0.001, 0.001, 0.001, 0.001, 0.001, 0.001,
+                               0.006, 0.011, 0.011, 0.011])
+    off = approach_margin(active, SolveConfig(approach_clearance=0.0, pene_margin=0.001))
+    assert off == pytest.approx(np.full(14, 0.001))
+    none = approach_margin(np.zeros(5, bool), SolveConfig(approach_clearance=0.01))
+    assert none == pytest.approx(np.zeros(5))  # nothing to approach: the paper's margin
+    with pytest.raises(ValueError, match="approach_clearance"):
+        SolveConfig(approach_clearance=-0.01)
+
+
+@pytest.mark.parametrize("clearance", [0.0, 0.01])
+def test_the_approach_clearance_holds_the_hand_off_the_object_before_the_grasp(box, clearance):
+    """A fingertip 3 mm above a box in the frames before the first active contact: with
+    `approach_clearance` the solve lifts it to the clearance there, and leaves the grasp frame."""
+    hand = load_robot_hand("inspire")
+    T = 4
+    q = hand.rest_pose().expand(T, -1).double().numpy()
+    kp = hand.keypoints(torch.as_tensor(q, dtype=torch.float32)).positions.double().numpy()
+    centres = hand.collision_spheres(torch.as_tensor(q, dtype=torch.float32))
+    low = int(torch.argmin(centres.centres[0, :, 2] - centres.radii))   # the lowest sphere
+    bottom = float(centres.centres[0, low, 2] - centres.radii[low])
+    poses = np.tile(np.eye(4), (T, 1, 1))
+    poses[:, :3, 3] = [float(centres.centres[0, low, 0]), float(centres.centres[0, low, 1]), bottom - 0.003 - 0.02]
+    active = np.zeros((T, 5), bool)
+    active[3, 1] = True                    # the grasp starts in the last frame
+    inputs = RetargetInputs(kp, box, poses, active, np.zeros((T, 5, 3)))
+    full = hand.expand(torch.as_tensor(q, dtype=torch.float32)).double().numpy()
+    init = RobotTrajectory(hand.ref, hand.side, hand.full_joint_names, hand.joint_names, full,
+                           np.tile(np.eye(3), (T, 1, 1)), np.zeros((T, 3)), active)
+    cfg = SolveConfig(iterations=300, use_lap=False, use_contact=False, lambda_smooth=0.0,
+                      approach_clearance=clearance, approach_frames=1)
+
+    def gaps(traj):
+        sph = hand.collision_spheres(torch.as_tensor(traj.q, dtype=torch.float32))
+        world = sph.centres @ torch.as_tensor(traj.wrist_rot, dtype=torch.float32).transpose(-1, -2) \
+            + torch.as_tensor(traj.wrist_transl, dtype=torch.float32)[:, None]
+        local = world - torch.as_tensor(poses[:, :3, 3], dtype=torch.float32)[:, None]
+        return (box.sdf(local.reshape(-1, 3)).reshape(T, -1) - sph.radii).min(dim=1).values.numpy()
+
+    before, after = gaps(init), gaps(retarget_solve(hand, init, inputs, cfg))
+    assert before == pytest.approx(np.full(T, 0.003), abs=2e-4)
+    if clearance:
+        assert (after[:3] > 0.0095).all()          # held off by the clearance before the grasp
+    else:
+        assert after[:3] == pytest.approx(before[:3], abs=2e-4)   # the paper's solve: untouched
+    assert after[3] == pytest.approx(0.003, abs=5e-4)               # the grasp frame keeps its margin 0
+
+
 # ---------------------------------------------------------------- contacts
 def test_finger_targets_average_per_finger_and_frame():
     vertex_finger = np.array([0, 0, 1, -1, 4])

@@ -51,6 +51,11 @@ class SolveConfig:
     n_object_points: int = 100    # N_o canonical surface points in the interaction mesh
     object_seed: int = 42
     pene_margin: float = 0.0      # m; spheres closer than this to the surface count as inside
+    # for execution (issue 20; 0 in the paper's method): in frames without an active contact the
+    # margin rises to `approach_clearance` over `approach_frames` frames from the nearest active
+    # one, so the hand comes in (and leaves) without touching the object before the grasp
+    approach_clearance: float = 0.01
+    approach_frames: int = 5
     near_band: float = 0.02       # m: spheres farther than this from the object skip the SDF …
     refresh_every: int = 10       # … re-selected every so many iterations (0: every sphere always)
     use_lap: bool = True          # False: "w/o Lap"
@@ -64,6 +69,9 @@ class SolveConfig:
     palm_surface: bool = False
 
     def __post_init__(self) -> None:
+        if self.approach_clearance < 0 or self.approach_frames < 1:
+            raise ValueError("retarget.solve needs approach_clearance >= 0 and approach_frames >= 1, got "
+                             f"{self.approach_clearance} and {self.approach_frames}")
         if self.palm_surface and self.lambda_palm <= 0:
             raise ValueError("retarget.solve.palm_surface needs lambda_palm > 0 (the palm frames are "
                              f"where the palm pad has targets), got lambda_palm={self.lambda_palm}")

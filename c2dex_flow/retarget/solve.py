@@ -122,6 +122,8 @@ class RetargetObjective(torch.nn.Module):
         self.surface = torch.as_tensor(surface)
         self.has_targets = bool((weight > 0).any())   # any pad (fingers or palm) with a target
         self.active_np = active
+        # (T,) the penetration margin of each frame: `pene_margin`, wider before and after a grasp
+        self.margin = approach_margin(active.any(axis=1), config)
         # interaction mesh: mapped keypoints, then the posed canonical object points
         self.kp_index = torch.nonzero(hand.keypoint_mask).flatten()
         pts = inputs.object_model.sample(config.n_object_points, config.object_seed).points
@@ -151,6 +153,7 @@ class RetargetObjective(torch.nn.Module):
         self._fuse_quadratic(dt)
         self.near: torch.Tensor | None = None
         self.near_radii: torch.Tensor | None = None
+        self.near_margin: torch.Tensor | None = None
         self.self_ref: SelfPairsRef | None = None
         self.pene_ref: PenetrationRef | None = None
         self._pairs_np: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -250,7 +253,8 @@ class RetargetObjective(torch.nn.Module):
         `fused.SelfPairsRef`) are taken here."""
         cfg, c = self.cfg, local.detach().numpy()
         radii = self.hand.sphere_radii.to(local.dtype).repeat(self.T)
-        band = radii.numpy() + cfg.pene_margin + cfg.near_band
+        margin = self._sphere_margin(c.dtype)
+        band = radii.numpy() + margin + cfg.near_band
         # the surface lies in the mesh's box: a centre farther from the box than its band (plus
         # the grid's error allowance) is not near, and its SDF is not needed
         outside = np.maximum(np.maximum(self._box[0] - c, c - self._box[1]), 0.0)
@@ -259,8 +263,9 @@ class RetargetObjective(torch.nn.Module):
         phi[candidates] = self.model.sdf_grid.evaluate(np.take(c, candidates, axis=0))[0]
         near = np.flatnonzero(phi < band)
         self.near = torch.as_tensor(near)
+        self.near_margin = torch.as_tensor(margin[near])
         self.near_radii = radii.index_select(0, self.near)
-        reach = self.near_radii.numpy() + cfg.pene_margin
+        reach = self.near_radii.numpy() + margin[near]
         clearance = ((phi[near] - reach) / PENE_SAFETY).astype(c.dtype)
         self.pene_ref = PenetrationRef(near, reach, clearance, self.model.sdf_grid)
         self.centres_ref = c.copy()
@@ -305,12 +310,19 @@ class RetargetObjective(torch.nn.Module):
     def _pene(self, local: torch.Tensor) -> torch.Tensor:
         """Σ relu(r + margin − φ)² over the (near) spheres, flat centres (N, 3) in the object frame."""
         if self.near is not None:  # only spheres near the object can penetrate it
-            pts, r = local.index_select(0, self.near), self.near_radii.to(local.dtype)
+            pts = local.index_select(0, self.near)
+            reach = self.near_radii.to(local.dtype) + self.near_margin.to(local.dtype)
         else:
-            pts, r = local, self.hand.sphere_radii.to(local.dtype).repeat(self.T)
+            pts = local
+            reach = self.hand.sphere_radii.to(local.dtype).repeat(self.T) + \
+                torch.as_tensor(self._sphere_margin(np.float64), dtype=local.dtype)
         if not len(pts):  # (the SDF query has a fixed cost: skip it when no sphere is near)
             return local.new_zeros(())
-        return torch.relu(r + self.cfg.pene_margin - self.model.sdf(pts)).square().sum()
+        return torch.relu(reach - self.model.sdf(pts)).square().sum()
+
+    def _sphere_margin(self, dtype) -> np.ndarray:
+        """(T · S,) each flat sphere's penetration margin (its frame's, `approach_margin`)."""
+        return np.repeat(self.margin, len(self.hand.sphere_radii)).astype(dtype)
 
     def loss(self, motion: ObjectFrameMotion, refresh: bool = False) -> torch.Tensor:
         """The weighted total of `forward` with fewer operations, for the iterations: the
@@ -371,7 +383,7 @@ class RetargetObjective(torch.nn.Module):
         """References that check every sphere and every self-collision pair (no refresh)."""
         dt = centres.dtype
         radii = self.hand.sphere_radii.to(torch.float64).repeat(self.T).numpy().astype(dt)
-        self.pene_ref = PenetrationRef(np.arange(len(centres)), radii + self.cfg.pene_margin,
+        self.pene_ref = PenetrationRef(np.arange(len(centres)), radii + self._sphere_margin(dt),
                                        np.full(len(centres), -np.inf, dt), self.model.sdf_grid)
         self.centres_ref = centres.copy()
         if self.has_self:
@@ -401,6 +413,22 @@ class _PointTerms(torch.autograd.Function):
     @once_differentiable
     def backward(ctx, grad):  # type: ignore[override]
         return ctx.g_rot * grad, ctx.g_trans * grad, None, None
+
+
+def approach_margin(any_active: np.ndarray, cfg: SolveConfig) -> np.ndarray:
+    """(T,) the penetration margin per frame (m): `pene_margin`, and before the first frame with an
+    active contact (the approach) and after the last (the release) `approach_clearance` more,
+    reached `approach_frames` frames away from it (linear); gaps between active frames keep
+    `pene_margin` (a reconstruction's contacts drop out mid-hold, and a wider margin there opens
+    the hand); unchanged where no frame has an active contact (nothing to approach)."""
+    any_active = np.asarray(any_active, bool)
+    out = np.full(len(any_active), cfg.pene_margin)
+    if cfg.approach_clearance <= 0 or not any_active.any():
+        return out
+    on = np.flatnonzero(any_active)
+    t = np.arange(len(any_active))
+    d = np.maximum(on[0] - t, 0) + np.maximum(t - on[-1], 0)
+    return out + cfg.approach_clearance * np.minimum(1.0, d / cfg.approach_frames)
 
 
 def _to_object(points: np.ndarray, poses: np.ndarray) -> np.ndarray:
