@@ -198,7 +198,8 @@ def test_the_approach_clearance_holds_the_hand_off_the_object_before_the_grasp(b
     low = int(torch.argmin(centres.centres[0, :, 2] - centres.radii))   # the lowest sphere
     bottom = float(centres.centres[0, low, 2] - centres.radii[low])
     poses = np.tile(np.eye(4), (T, 1, 1))
-    poses[:, :3, 3] = [float(centres.centres[0, low, 0]), float(centres.centres[0, low, 1]), bottom - 0.003 - 0.02]
+    x, y = (float(v) for v in centres.centres[0, low, :2])
+    poses[:, :3, 3] = [x, y, bottom - 0.003 - 0.02]   # the box's top face 3 mm below it
     active = np.zeros((T, 5), bool)
     active[3, 1] = True                    # the grasp starts in the last frame
     inputs = RetargetInputs(kp, box, poses, active, np.zeros((T, 5, 3)))
