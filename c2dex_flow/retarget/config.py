@@ -51,9 +51,9 @@ class SolveConfig:
     n_object_points: int = 100    # N_o canonical surface points in the interaction mesh
     object_seed: int = 42
     pene_margin: float = 0.0      # m; spheres closer than this to the surface count as inside
-    # for execution (issue 20; 0 in the paper's method): in frames without an active contact the
-    # margin rises to `approach_clearance` over `approach_frames` frames from the nearest active
-    # one, so the hand comes in (and leaves) without touching the object before the grasp
+    # for execution (issue 20; 0 in the paper's method): before the first active contact and after
+    # the last, the margin rises by `approach_clearance` (m), reached `approach_frames` frames away
+    # (`solve.approach_margin`), so the hand comes in and leaves without touching the object
     approach_clearance: float = 0.01
     approach_frames: int = 5
     near_band: float = 0.02       # m: spheres farther than this from the object skip the SDF …

@@ -124,6 +124,7 @@ class RetargetObjective(torch.nn.Module):
         self.active_np = active
         # (T,) the penetration margin of each frame: `pene_margin`, wider before and after a grasp
         self.margin = approach_margin(active.any(axis=1), config)
+        self._flat_margin = np.repeat(self.margin, len(hand.sphere_radii))   # (T · S,) per flat sphere
         # interaction mesh: mapped keypoints, then the posed canonical object points
         self.kp_index = torch.nonzero(hand.keypoint_mask).flatten()
         pts = inputs.object_model.sample(config.n_object_points, config.object_seed).points
@@ -322,7 +323,7 @@ class RetargetObjective(torch.nn.Module):
 
     def _sphere_margin(self, dtype) -> np.ndarray:
         """(T · S,) each flat sphere's penetration margin (its frame's, `approach_margin`)."""
-        return np.repeat(self.margin, len(self.hand.sphere_radii)).astype(dtype)
+        return self._flat_margin.astype(dtype, copy=False)
 
     def loss(self, motion: ObjectFrameMotion, refresh: bool = False) -> torch.Tensor:
         """The weighted total of `forward` with fewer operations, for the iterations: the
