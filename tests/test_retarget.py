@@ -182,8 +182,9 @@ def test_approach_margin_widens_before_the_first_and_after_the_last_active_frame
     assert off == pytest.approx(np.full(14, 0.001))
     none = approach_margin(np.zeros(5, bool), SolveConfig(approach_clearance=0.01))
     assert none == pytest.approx(np.zeros(5))  # nothing to approach: the paper's margin
-    with pytest.raises(ValueError, match="approach_clearance"):
-        SolveConfig(approach_clearance=-0.01)
+    for bad in (-0.01, float("nan")):
+        with pytest.raises(ValueError, match="approach_clearance"):
+            SolveConfig(approach_clearance=bad)
 
 
 @pytest.mark.parametrize("clearance", [0.0, 0.01])

@@ -69,7 +69,7 @@ class SolveConfig:
     palm_surface: bool = False
 
     def __post_init__(self) -> None:
-        if self.approach_clearance < 0 or self.approach_frames < 1:
+        if not (self.approach_clearance >= 0 and self.approach_frames >= 1):   # (NaN refused too)
             raise ValueError("retarget.solve needs approach_clearance >= 0 and approach_frames >= 1, got "
                              f"{self.approach_clearance} and {self.approach_frames}")
         if self.palm_surface and self.lambda_palm <= 0:
