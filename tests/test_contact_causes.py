@@ -11,10 +11,10 @@ import pytest
 from conftest import synth_folder
 from test_adapter_video import load_adapter, source_view
 
+from c2dex_flow.geometry.camera import camera_centres
 from c2dex_flow.hand import load_human_hand
 from c2dex_flow.hoi.contact_causes import (
     SWAPS,
-    camera_centres,
     contact_causes,
     depth_corrected,
     posed,

@@ -103,4 +103,6 @@ def test_refine_object_variant_moves_the_object(project):
     init, full, moved = by[("full", "init")], by[("full", "solved")], by[("refine_obj", "solved")]
     assert full["cd_cm2"] == init["cd_cm2"] and moved["cd_cm2"] != init["cd_cm2"]
     assert float(by[("full", "truth")]["obj_mpjpe_mm"]) == 0.0
+    assert float(by[("full", "truth")]["obj_depth_mm"]) == 0.0
+    assert 0 < float(init["obj_depth_mm"]) <= float(init["obj_mpjpe_mm"])   # a part of the relative error
     assert float(moved["obj_mpjpe_mm"]) > 0 and moved["obj_mpjpe_mm"] != full["obj_mpjpe_mm"]

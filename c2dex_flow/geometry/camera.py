@@ -39,6 +39,12 @@ class PinholeCamera:
         return origin, d / np.linalg.norm(d, axis=-1, keepdims=True)
 
 
+def camera_centres(world_to_cam: np.ndarray, n: int) -> np.ndarray:
+    """(n, 3) camera centres in the world of a (4, 4) or (n, 4, 4) world → camera transform."""
+    E = np.broadcast_to(np.asarray(world_to_cam, np.float64), (n, 4, 4))
+    return -np.einsum("nji,nj->ni", E[:, :3, :3], E[:, :3, 3])
+
+
 def intrinsics_from_fov(width: int, height: int, fov_x_deg: float) -> np.ndarray:
     f = 0.5 * width / np.tan(np.radians(fov_x_deg) / 2)
     return np.array([[f, 0, (width - 1) / 2], [0, f, (height - 1) / 2], [0, 0, 1]], np.float64)

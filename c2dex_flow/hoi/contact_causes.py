@@ -27,6 +27,7 @@ import numpy as np
 from c2dex_flow.contacts.observe import ContactObservations, observe_contacts
 from c2dex_flow.contacts.segments import stable_segments, wrist_in_object
 from c2dex_flow.contacts.stable import frame_targets, stable_contacts
+from c2dex_flow.geometry.camera import camera_centres
 from c2dex_flow.hand.trajectory import pose_hand
 from c2dex_flow.hoi.evaluate import score_contacts
 from c2dex_flow.io.hoi import HOITrack
@@ -72,12 +73,6 @@ def posed(hand_model, track: HOITrack) -> PosedHand:
     return PosedHand(out.vertices.numpy().astype(np.float64), out.normals.numpy().astype(np.float64),
                      out.faces.numpy(), out.keypoints.numpy()[:, 0].astype(np.float64),
                      np.asarray(h.pose), np.asarray(h.rot, np.float64), np.asarray(h.valid, bool))
-
-
-def camera_centres(world_to_cam: np.ndarray, n: int) -> np.ndarray:
-    """(n, 3) camera centres in the world of a (4, 4) or (n, 4, 4) world → camera transform."""
-    E = np.broadcast_to(np.asarray(world_to_cam, np.float64), (n, 4, 4))
-    return -np.einsum("nji,nj->ni", E[:, :3, :3], E[:, :3, 3])
 
 
 def depth_corrected(est: PosedHand, true: PosedHand, centres: np.ndarray) -> PosedHand:

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from c2dex_flow.geometry import ObjectModel
+from c2dex_flow.geometry.camera import camera_centres
 from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
 from c2dex_flow.io.hoi import HOITrack
 from c2dex_flow.io.truth import Truth, object_sdf
@@ -28,7 +29,7 @@ from c2dex_flow.metrics.contact import (
     to_object_frame,
 )
 from c2dex_flow.metrics.object import posed_chamfer
-from c2dex_flow.metrics.pose import mpjpe, pa_mpjpe, root_relative_mpjpe
+from c2dex_flow.metrics.pose import mpjpe, object_relative_depth_error, pa_mpjpe, root_relative_mpjpe
 from c2dex_flow.sim.displacement import SDConfig, hand_pieces, simulation_displacement
 
 MM, CM = 1e3, 1e2
@@ -89,6 +90,7 @@ def _score(hand_model, track: HOITrack, world: np.ndarray, kp: np.ndarray, truth
            "contact_recall": recall, "contact_f1": f1, "mpjpe_mm": MM * mpjpe(kp, truth.keypoints),
            "rr_mpjpe_mm": MM * root_relative_mpjpe(kp, truth.keypoints),
            "obj_mpjpe_mm": MM * _object_relative_mpjpe(kp, track.object.poses, truth),
+           "obj_depth_mm": MM * _object_relative_depth(kp, track.object.poses, truth),
            "pmpjpe_mm": MM * pa_mpjpe(kp, truth.keypoints),
            "jitter_mm": MM * contact_jitter(local, truth.contact, truth.held),
            "sd_cm": CM * _sd(world, pieces, truth, cfg), "cd_cm2": cd, "f5_pct": f5,
@@ -108,6 +110,16 @@ def _object_relative_mpjpe(kp: np.ndarray, object_poses: np.ndarray, truth: Trut
         return float("nan")
     return mpjpe(to_object_frame(kp[held], object_poses[held]),
                  to_object_frame(truth.keypoints[held], truth.track.object.poses[held]))
+
+
+def _object_relative_depth(kp: np.ndarray, object_poses: np.ndarray, truth: Truth) -> float:
+    """`object_relative_depth_error` over the true held frames; NaN without held frames."""
+    held = np.flatnonzero(truth.held)
+    if not len(held):
+        return float("nan")
+    centres = camera_centres(truth.track.camera.world_to_cam, truth.n_frames)[held]
+    return object_relative_depth_error(kp[held], object_poses[held], truth.keypoints[held],
+                                       truth.track.object.poses[held], centres)
 
 
 def score_contacts(targets: tuple[np.ndarray, np.ndarray, np.ndarray], n_stable: int,

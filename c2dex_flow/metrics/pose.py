@@ -47,3 +47,28 @@ def rotation_angle(R_pred: np.ndarray, R_gt: np.ndarray) -> np.ndarray:
 def translation_error(t_pred: np.ndarray, t_gt: np.ndarray) -> np.ndarray:
     """‖t_pred − t_gt‖ per frame."""
     return np.linalg.norm(np.asarray(t_pred) - np.asarray(t_gt), axis=-1)
+
+
+def object_relative_depth_error(kp: np.ndarray, object_poses: np.ndarray, true_kp: np.ndarray,
+                                true_object_poses: np.ndarray, camera_centres: np.ndarray) -> float:
+    """Mean over frames of |the along-ray part| of the hand's error relative to its object.
+
+    kp, true_kp: (T, J, 3) world keypoints; object_poses, true_object_poses: (T, 4, 4) object →
+    world; camera_centres: (T, 3). The keypoints are taken into their own object's frame and put
+    back on the *true* object: the hand where the estimate has it relative to its object. Their
+    mean offset from the true keypoints, projected on the camera ray through the true root
+    (joint 0), is the hand's depth error relative to the object: the monocular ambiguity that
+    contact consistency is meant to remove. A hand and object moved together along the ray
+    score 0; the hand alone moved by d along the ray scores |d|; a lateral move scores ≈ 0.
+    """
+    def local(points, poses):
+        return np.einsum("tji,tkj->tki", poses[:, :3, :3], points - poses[:, None, :3, 3])
+
+    P = np.asarray(true_object_poses, np.float64)
+    rel = local(np.asarray(kp, np.float64), np.asarray(object_poses, np.float64))
+    on_true = np.einsum("tij,tkj->tki", P[:, :3, :3], rel) + P[:, None, :3, 3]
+    true_kp = np.asarray(true_kp, np.float64)
+    offset = (on_true - true_kp).mean(axis=1)
+    ray = true_kp[:, 0] - np.asarray(camera_centres, np.float64)
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    return float(np.abs(np.einsum("ti,ti->t", offset, ray)).mean())
