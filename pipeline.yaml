@@ -120,6 +120,7 @@ params:
     reg_pose: 15.0         # L_reg sub-weights: anchors to the initial estimate … (docs/tuning.md)
     reg_rot: 10.0
     reg_transl: 1.0
+    reg_transl_depth: 1.0  # × the translation anchor's along-ray part (1: isotropic, the paper; hoi/solve.py)
     reg_transl_accel: 10.0 # … and temporal smoothness of global motion and articulation
     reg_rot_accel: 10.0
     reg_pose_velocity: 50.0
@@ -465,7 +466,7 @@ checks:
   eval: {sd_frames: {min: 1}, cd_frames: {min: 1}}
   segments: {eps_theta: {above: 0}, eps_trans: {above: 0}, eps_rot: {above: 0}, smooth: {min: 0}}
   hoi: {iterations: {min: 0}, lr: {above: 0}, near_band: {above: 0}, refresh_every: {min: 1}, log_every: {min: 1},
-        contact_scale: {min: 0}}
+        contact_scale: {min: 0}, reg_transl_depth: {above: 0}}
   sim:
     scene: {collision: {choices: [proxies, description]}, wrist_path: {choices: [track, interpolate, hold]},
             mass_source: {choices: [ycb, density]}, weld_timeconst: {above: 0}}

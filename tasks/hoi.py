@@ -10,6 +10,7 @@ from c2dex_flow.contacts.observe import ContactObservations, observe_contacts
 from c2dex_flow.contacts.segments import stable_segments, wrist_in_object
 from c2dex_flow.contacts.stable import frame_targets, framewise_targets, stable_contacts
 from c2dex_flow.geometry import ObjectModel
+from c2dex_flow.geometry.camera import camera_centres
 from c2dex_flow.hand import load_track_hand
 from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
 from c2dex_flow.hoi.contact_causes import SWAPS, ChainConfig, contact_causes
@@ -118,7 +119,8 @@ def hoi_solve(ctx):
     model = ObjectModel.from_trimesh(track.object.mesh, name=track.object.name)
     note_repair(ctx, model)
     result = solve_hoi(_hand_model(ctx, track), track.hand, model, track.object.poses,
-                       (t["frame"], t["vertex"], t["target"].reshape(-1, 3)), cfg)
+                       (t["frame"], t["vertex"], t["target"].reshape(-1, 3)), cfg,
+                       camera_centres=camera_centres(track.camera.world_to_cam, track.n_frames))
     track.hand = result.hand
     if result.object_poses is not None:  # hoi.refine_object: the object's pose shared the correction
         shift = np.linalg.norm(result.object_poses[:, :3, 3] - track.object.poses[:, :3, 3], axis=1)

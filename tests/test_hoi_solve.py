@@ -11,7 +11,7 @@ import trimesh
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.hand import load_human_hand
 from c2dex_flow.hand.trajectory import trajectory_vertices
-from c2dex_flow.hoi.solve import HOIObjective, HOISolveConfig, solve_hoi
+from c2dex_flow.hoi.solve import HOIObjective, HOISolveConfig, _Regulariser, solve_hoi
 from c2dex_flow.io.hoi import HandTrajectory
 from c2dex_flow.metrics.contact import penetration, to_object_frame
 
@@ -288,3 +288,61 @@ def test_penetration_pushes_the_object_away(hand, box):
     shared = solve_hoi(hand, init, box, poses, empty, HOISolveConfig(iterations=150, refine_object=True))
     assert (shared.object_poses[:, 2, 3] < -0.0015).all()
     assert pen(shared.hand, shared.object_poses) < 0.9 * pen(fixed.hand, poses) < 0.9 * pen(init, poses)
+
+
+def test_anisotropic_translation_anchor_weighs_depth_apart(box):
+    """`reg_transl_depth` k: the anchor of a translation step along the camera ray costs k times
+    one across it; the fused path's value and gradient equal the plain one's; k ≠ 1 without the
+    camera is refused."""
+    hand64 = load_human_hand("anny", dtype=torch.float64)
+    init, poses, targets = _deep_case()
+    centres = np.tile([0.0, -0.6, 0.3], (len(poses), 1))
+    cfg = HOISolveConfig(reg_transl_depth=0.1, reg_pose=0, reg_rot=0, reg_transl_accel=0, reg_rot_accel=0,
+                         reg_pose_velocity=0)
+    objective = HOIObjective(hand64, init, box, poses, targets, cfg, dtype=torch.float64, camera_centres=centres)
+    ray = init.transl - centres
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    across = np.cross(ray, [1.0, 0.0, 0.0])
+    across /= np.linalg.norm(across, axis=1, keepdims=True)
+    pose, d_rot, t_cm = objective.initial_variables()
+    for step, expected in ((ray, 0.1), (across, 1.0)):
+        t = t_cm + torch.as_tensor(step)   # 1 cm per frame
+        assert float(objective._reg(pose, d_rot, t)) == pytest.approx(expected, rel=1e-9)
+        assert float(_Regulariser.apply(pose, d_rot, t, objective)) == pytest.approx(expected, rel=1e-9)
+    full = HOIObjective(hand64, init, box, poses, targets, HOISolveConfig(reg_transl_depth=0.1),
+                        dtype=torch.float64, camera_centres=centres)
+    variables = full.initial_variables()
+    with torch.no_grad():
+        for x, step in zip(variables, (0.05, 0.02, 0.1), strict=True):
+            x.add_(step)
+    (plain, g_plain), (fused, g_fused) = _both_paths(full, variables)
+    assert fused["reg"] == pytest.approx(plain["reg"], rel=1e-12)
+    for a, b in zip(g_plain, g_fused, strict=True):
+        assert torch.allclose(a, b, rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="camera centres"):
+        HOIObjective(hand64, init, box, poses, targets, HOISolveConfig(reg_transl_depth=0.1))
+
+
+def test_a_weak_depth_anchor_lets_contacts_move_the_hand_along_the_ray(hand, box):
+    """Targets 2 cm deeper along the camera ray than the hand's vertices: with k = 0.05 the solve
+    moves the hand further along the ray than with the isotropic anchor, and no further across it."""
+    T = 4
+    init = _pressed_hand(T, depth=-0.03)   # 3 cm above the top face: no penetration
+    poses = np.tile(np.eye(4), (T, 1, 1))
+    centres = np.tile([-0.03, 0.0, 0.7], (T, 1))   # a camera above: the ray is ≈ −z
+    verts = trajectory_vertices(hand, init)
+    ids = np.array([100, 200, 300, 400])
+    frames = np.repeat(np.arange(T), len(ids))
+    vertex = np.tile(ids, T)
+    ray = init.transl - centres
+    ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    target = verts[frames, vertex] + 0.02 * ray[frames]
+    moved = {}
+    for k in (1.0, 0.05):
+        cfg = HOISolveConfig(iterations=600, reg_transl_depth=k, contact_scale=0.0)
+        out = solve_hoi(hand, init, box, poses, (frames, vertex, target), cfg, camera_centres=centres)
+        d = out.hand.transl - init.transl
+        along = np.einsum("ti,ti->t", d, ray)
+        moved[k] = (float(along.mean()), float(np.linalg.norm(d - along[:, None] * ray, axis=1).mean()))
+    assert moved[0.05][0] > moved[1.0][0] + 0.003
+    assert moved[0.05][1] <= moved[1.0][1] + 0.001

@@ -18,7 +18,11 @@ Terms (units chosen so that the default weights 8.0 / 0.01 / 10.0 balance):
   `near_band` from the object, re-selected every `refresh_every` iterations, are skipped).
 - L_reg: anchors to the initial estimate and suppresses temporal variation —
   a·‖θ − θ⁰‖² + b·‖ω − ω⁰‖² + c·‖τ − τ⁰‖² + d·‖Δ²τ‖² + e·‖Δ²ω‖² + f·‖Δθ‖² (rad², cm²; each a
-  mean over frames and joints), with the sub-weights a–f in `HOISolveConfig` (`reg_*`).
+  mean over frames and joints), with the sub-weights a–f in `HOISolveConfig` (`reg_*`). With
+  `reg_transl_depth` k ≠ 1 (our option) the translation anchor is anisotropic,
+  c·(‖δτ_⊥‖² + k·(δτ·u_t)²), u_t the camera ray through τ⁰_t: a monocular hand's translation
+  is ten times less certain along the ray than across it (docs/synthetic.md), so k < 1 lets
+  the contacts move the hand in depth while the image keeps it in place laterally.
 Adam, lr 0.005 on all variables (translation in centimetres, rotations in radians).
 """
 
@@ -55,6 +59,7 @@ class HOISolveConfig:
     reg_pose: float = 15.0       # ‖θ − θ⁰‖²  (the pipeline's values, tuned on the dev set: docs/tuning.md)
     reg_rot: float = 10.0        # ‖ω − ω⁰‖²
     reg_transl: float = 1.0      # ‖τ − τ⁰‖² (cm²)
+    reg_transl_depth: float = 1.0   # × the anchor's along-ray part (1: the paper; needs the camera)
     reg_transl_accel: float = 10.0  # ‖Δ²τ‖² (cm²)
     reg_rot_accel: float = 10.0     # ‖Δ²ω‖²
     reg_pose_velocity: float = 50.0  # ‖Δθ‖²
@@ -195,7 +200,7 @@ class _Regulariser(torch.autograd.Function):
         cfg = objective.cfg
         pose, d_rot, t_cm = pose.detach(), d_rot.detach(), t_cm.detach()
         parts = ((cfg.reg_pose, pose - objective.pose0), (cfg.reg_rot, d_rot),
-                 (cfg.reg_transl, t_cm - objective.t0_cm),
+                 (cfg.reg_transl, objective.depth_weighted(t_cm - objective.t0_cm)),
                  (cfg.reg_transl_accel, _second_difference(t_cm)),
                  (cfg.reg_rot_accel, _second_difference(d_rot)),
                  (cfg.reg_pose_velocity, pose[1:] - pose[:-1]))
@@ -205,6 +210,7 @@ class _Regulariser(torch.autograd.Function):
             total = term if total is None else total + term
         # ∂(w · mean_sq(x))/∂x = (2w / rows) x, rows = x's rows of the last axis
         ctx.scaled = [x * (2.0 * w / max(1, x.numel() // x.shape[-1])) for w, x in parts]
+        ctx.objective = objective
         return total
 
     @staticmethod
@@ -214,7 +220,8 @@ class _Regulariser(torch.autograd.Function):
         g_pose = anchor_pose.clone()
         g_pose[1:] += velocity
         g_pose[:-1] -= velocity
-        g_rot, g_t = anchor_rot.clone(), anchor_t.clone()
+        # the anchor is w·mean_sq(M d) with M = I + g u uᵀ symmetric: its gradient is M·(the scaled M d)
+        g_rot, g_t = anchor_rot.clone(), ctx.objective.depth_weighted(anchor_t)
         for g, accel in ((g_rot, accel_rot), (g_t, accel_t)):
             g[2:] += accel
             g[1:-1] -= 2 * accel
@@ -255,7 +262,7 @@ class HOIObjective:
 
     def __init__(self, hand_model, init: HandTrajectory, model: ObjectModel, object_poses: np.ndarray,
                  targets: tuple[np.ndarray, np.ndarray, np.ndarray], cfg: HOISolveConfig,
-                 dtype: torch.dtype = torch.float32) -> None:
+                 dtype: torch.dtype = torch.float32, camera_centres: np.ndarray | None = None) -> None:
         T = len(init.pose)
         for name, arr in (("pose", init.pose), ("rot", init.rot), ("transl", init.transl)):
             bad = ~np.isfinite(np.asarray(arr).reshape(T, -1)).all(axis=1)
@@ -285,6 +292,21 @@ class HOIObjective:
         self.tgt_cp = self.tgt_c.T.contiguous()
         self.near_f = self.near_v = None
         self.radius = float(np.linalg.norm(model.mesh.vertices, axis=1).max())
+        self.depth_gain, self.depth_dir = 0.0, None
+        if cfg.reg_transl_depth != 1.0:
+            if not cfg.reg_transl_depth > 0:
+                raise ValueError(f"reg_transl_depth must be > 0, got {cfg.reg_transl_depth}")
+            if camera_centres is None:
+                raise ValueError("reg_transl_depth != 1 needs the camera centres (the along-ray direction)")
+            ray = np.asarray(init.transl, np.float64) - np.asarray(camera_centres, np.float64).reshape(-1, 3)
+            self.depth_dir = as_t(ray / np.linalg.norm(ray, axis=1, keepdims=True))
+            self.depth_gain = float(np.sqrt(cfg.reg_transl_depth) - 1.0)
+
+    def depth_weighted(self, d: torch.Tensor) -> torch.Tensor:
+        """M_t d_t with M_t = I + (√k − 1) u_t u_tᵀ: ‖M d‖² = ‖d_⊥‖² + k (d·u)² (identity for k = 1)."""
+        if self.depth_dir is None:
+            return d
+        return d + self.depth_gain * (d * self.depth_dir).sum(-1, keepdim=True) * self.depth_dir
 
     def initial_variables(self) -> tuple[torch.Tensor, ...]:
         """(θ, Δω, τ cm) of the hand, then (δω_o, δτ_o cm) of the object with `refine_object`."""
@@ -389,7 +411,7 @@ class HOIObjective:
         """L_reg through autograd (the reference of `_Regulariser`)."""
         cfg = self.cfg
         return (cfg.reg_pose * _mean_sq(pose - self.pose0) + cfg.reg_rot * _mean_sq(d_rot)
-                + cfg.reg_transl * _mean_sq(t_cm - self.t0_cm)
+                + cfg.reg_transl * _mean_sq(self.depth_weighted(t_cm - self.t0_cm))
                 + cfg.reg_transl_accel * _mean_sq(_second_difference(t_cm))
                 + cfg.reg_rot_accel * _mean_sq(_second_difference(d_rot))
                 + cfg.reg_pose_velocity * _mean_sq(pose[1:] - pose[:-1]))
@@ -423,15 +445,18 @@ class HOIObjective:
 
 def solve_hoi(hand_model, init: HandTrajectory, model: ObjectModel, object_poses: np.ndarray,
               targets: tuple[np.ndarray, np.ndarray, np.ndarray], cfg: HOISolveConfig,
-              reference: bool = False, dtype: torch.dtype = torch.float32) -> SolveResult:
+              reference: bool = False, dtype: torch.dtype = torch.float32,
+              camera_centres: np.ndarray | None = None) -> SolveResult:
     """Refine `init` towards the contact targets (frame (K,), vertex (K,), world point (K,3)).
 
     `reference`: the plain path (autograd through `HOIObjective.__call__`, `torch.optim.Adam`)
     instead of the fused one, for tests and the benchmark's before/after; `dtype`: the solve's
-    float type (float64 with a float64 hand for comparisons below float32 round-off).
+    float type (float64 with a float64 hand for comparisons below float32 round-off);
+    `camera_centres` (T, 3) world: needed by `reg_transl_depth` ≠ 1.
     """
     with torch_threads(cfg.threads):
-        objective = HOIObjective(hand_model, init, model, object_poses, targets, cfg, dtype=dtype)
+        objective = HOIObjective(hand_model, init, model, object_poses, targets, cfg, dtype=dtype,
+                                 camera_centres=camera_centres)
         variables = objective.initial_variables()
         opt = torch.optim.Adam(list(variables), lr=cfg.lr) if reference else _Adam(list(variables), cfg.lr)
         evaluate = objective if reference else objective.fused
