@@ -299,7 +299,8 @@ def test_anisotropic_translation_anchor_weighs_depth_apart(box):
     centres = np.tile([0.0, -0.6, 0.3], (len(poses), 1))
     cfg = HOISolveConfig(reg_transl_depth=0.1, reg_pose=0, reg_rot=0, reg_transl_accel=0, reg_rot_accel=0,
                          reg_pose_velocity=0)
-    objective = HOIObjective(hand64, init, box, poses, targets, cfg, dtype=torch.float64, camera_centres=centres)
+    objective = HOIObjective(hand64, init, box, poses, targets, cfg, dtype=torch.float64,
+                             camera_centres=centres)
     ray = init.transl - centres
     ray /= np.linalg.norm(ray, axis=1, keepdims=True)
     across = np.cross(ray, [1.0, 0.0, 0.0])
