@@ -20,6 +20,7 @@ datasets:
   synth3_accept11: {adapter: synthetic, root: data/accept11}  # docs/tuning.md: synthhoi-v3 (seed 1111, 30 seqs), the full-profile `make tables` (issue 21)
   synth4_dev: {adapter: synthetic, root: data/dev4}            # docs/tuning.md: synthhoi-v4 dev set (seed 4111)
   synth4_accept: {adapter: synthetic, root: data/accept4_1}   # docs/tuning.md: synthhoi-v4 (seed 4222), issue 20's acceptance on v4
+  synth3_accept12: {adapter: synthetic, root: data/accept12}  # docs/tuning.md: synthhoi-v3 (seed 1212, 20 seqs), generated before the depth anchor was chosen on dev, run after
   synth4_accept2: {adapter: synthetic, root: data/accept4_2}  # docs/tuning.md: synthhoi-v4 (seed 4333), generated after the approach clearance was fixed on dev
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
@@ -111,23 +112,24 @@ params:
     refine: true           # false: the imported HOI, unrefined (the keypoint pipelines of Table I)
     iterations: 1000
     lr: 0.005
-    w_contact: 8.0
+    w_contact: 30.0        # 8 until 2026-12-24 (variant paper_solve); with the depth anchor below, chosen on v3 dev
     w_sdf: 0.01
     w_reg: 10.0
     near_band: 0.003       # m: only vertices closer than this to the object get the SDF (only φ < 0 has a gradient)
     refresh_every: 10     # iterations between re-selections of those vertices
     log_every: 10
-    reg_pose: 15.0         # L_reg sub-weights: anchors to the initial estimate … (docs/tuning.md)
+    reg_pose: 300.0        # L_reg sub-weights: anchors to the initial estimate … (docs/tuning.md; 15 until 2026-12-24)
     reg_rot: 10.0
     reg_transl: 1.0
-    reg_transl_depth: 1.0  # × the translation anchor's along-ray part (1: isotropic, the paper; hoi/solve.py)
+    reg_transl_depth: 0.01 # × the translation anchor's along-ray part (1: isotropic, the paper; hoi/solve.py)
     reg_transl_accel: 10.0 # … and temporal smoothness of global motion and articulation
     reg_rot_accel: 10.0
     reg_pose_velocity: 50.0
-    contact_scale: 2.0     # cm: > 0 makes L_contact robust (Geman–McClure; our option, hoi/solve.py)
+    contact_scale: 0.0     # cm: > 0 makes L_contact robust (Geman–McClure; our option, hoi/solve.py; 2 until 2026-12-24)
     refine_object: false   # true: the object's pose shares the correction (our option, issue 23; hoi/solve.py)
     reg_object_rot: 10.0   # its L_reg sub-weights: anchors to the imported poses …
     reg_object_transl: 1.0
+    reg_object_transl_depth: 1.0  # × its along-ray part (as reg_transl_depth)
     reg_object_transl_accel: 10.0  # … and smoothness of the corrected trajectory
     reg_object_rot_accel: 10.0
 
@@ -194,6 +196,11 @@ variants:
   palm: {retarget.solve.lambda_palm: 200000.0, retarget.solve.palm_surface: true}
   # --- issue 23: the object's pose shares the HOI solve's correction (hoi/solve.py) ---
   refine_obj: {hoi.refine_object: true}
+  # issue 23 (docs/tuning.md "The depth anchor"): the object's pose shares the correction with
+  # its along-ray anchor as weak as the hand's, so that the two meet in depth (not adopted: CD worse)
+  fuse_depth: {hoi.refine_object: true, hoi.reg_object_transl_depth: 0.01}
+  # the HOI solve's weights before the depth anchor (until 2026-12-24): isotropic anchor, robust pull
+  paper_solve: {hoi.reg_transl_depth: 1.0, hoi.w_contact: 8.0, hoi.reg_pose: 15.0, hoi.contact_scale: 2.0}
 
 defaults: {dataset: synth, variants: [full], targets: [import, hoi-metrics, figures]}
 
@@ -466,7 +473,8 @@ checks:
   eval: {sd_frames: {min: 1}, cd_frames: {min: 1}}
   segments: {eps_theta: {above: 0}, eps_trans: {above: 0}, eps_rot: {above: 0}, smooth: {min: 0}}
   hoi: {iterations: {min: 0}, lr: {above: 0}, near_band: {above: 0}, refresh_every: {min: 1}, log_every: {min: 1},
-        contact_scale: {min: 0}, reg_transl_depth: {above: 0}}
+        contact_scale: {min: 0}, reg_transl_depth: {above: 0},
+        reg_object_transl_depth: {above: 0}}
   sim:
     scene: {collision: {choices: [proxies, description]}, wrist_path: {choices: [track, interpolate, hold]},
             mass_source: {choices: [ycb, density]}, weld_timeconst: {above: 0}}

@@ -22,7 +22,9 @@ Terms (units chosen so that the default weights 8.0 / 0.01 / 10.0 balance):
   `reg_transl_depth` k ≠ 1 (our option) the translation anchor is anisotropic,
   c·(‖δτ_⊥‖² + k·(δτ·u_t)²), u_t the camera ray through τ⁰_t: a monocular hand's translation
   is ten times less certain along the ray than across it (docs/synthetic.md), so k < 1 lets
-  the contacts move the hand in depth while the image keeps it in place laterally.
+  the contacts move the hand in depth while the image keeps it in place laterally;
+  `reg_object_transl_depth` does the same for the object's anchor under `refine_object`, so
+  that hand and object meet in depth between their two estimates.
 Adam, lr 0.005 on all variables (translation in centimetres, rotations in radians).
 """
 
@@ -68,6 +70,7 @@ class HOISolveConfig:
     refine_object: bool = False
     reg_object_rot: float = 10.0          # ‖δω_o‖²
     reg_object_transl: float = 1.0        # ‖δτ_o‖² (cm²)
+    reg_object_transl_depth: float = 1.0  # × its along-ray part (as `reg_transl_depth`, the object's ray)
     reg_object_transl_accel: float = 10.0  # ‖Δ²(τ⁰_o + δτ_o)‖² (cm²)
     reg_object_rot_accel: float = 10.0     # ‖Δ²δω_o‖²
 
@@ -292,21 +295,36 @@ class HOIObjective:
         self.tgt_cp = self.tgt_c.T.contiguous()
         self.near_f = self.near_v = None
         self.radius = float(np.linalg.norm(model.mesh.vertices, axis=1).max())
-        self.depth_gain, self.depth_dir = 0.0, None
-        if cfg.reg_transl_depth != 1.0:
-            if not cfg.reg_transl_depth > 0:
-                raise ValueError(f"reg_transl_depth must be > 0, got {cfg.reg_transl_depth}")
-            if camera_centres is None:
-                raise ValueError("reg_transl_depth != 1 needs the camera centres (the along-ray direction)")
-            ray = np.asarray(init.transl, np.float64) - np.asarray(camera_centres, np.float64).reshape(-1, 3)
-            self.depth_dir = as_t(ray / np.linalg.norm(ray, axis=1, keepdims=True))
-            self.depth_gain = float(np.sqrt(cfg.reg_transl_depth) - 1.0)
+        self.hand_depth = self._depth_metric("reg_transl_depth", init.transl, camera_centres)
+        self.object_depth = self._depth_metric("reg_object_transl_depth", object_poses[:, :3, 3],
+                                               camera_centres)
+
+    def _depth_metric(self, name: str, points: np.ndarray,
+                      camera_centres: np.ndarray | None) -> tuple[float, torch.Tensor] | None:
+        """(√k − 1, the unit camera rays (T, 3) through `points`) for the anchor weight `name`'s
+        k; None for k = 1 (isotropic)."""
+        k = getattr(self.cfg, name)
+        if k == 1.0:
+            return None
+        if not k > 0:
+            raise ValueError(f"{name} must be > 0, got {k}")
+        if camera_centres is None:
+            raise ValueError(f"{name} != 1 needs the camera centres (the along-ray direction)")
+        ray = np.asarray(points, np.float64) - np.asarray(camera_centres, np.float64).reshape(-1, 3)
+        return float(np.sqrt(k) - 1.0), torch.tensor(ray / np.linalg.norm(ray, axis=1, keepdims=True),
+                                                     dtype=self.dtype)
+
+    @staticmethod
+    def _weighted(d: torch.Tensor, metric: tuple[float, torch.Tensor] | None) -> torch.Tensor:
+        """M_t d_t with M_t = I + (√k − 1) u_t u_tᵀ: ‖M d‖² = ‖d_⊥‖² + k (d·u)² (identity for k = 1)."""
+        if metric is None:
+            return d
+        gain, u = metric
+        return d + gain * (d * u).sum(-1, keepdim=True) * u
 
     def depth_weighted(self, d: torch.Tensor) -> torch.Tensor:
-        """M_t d_t with M_t = I + (√k − 1) u_t u_tᵀ: ‖M d‖² = ‖d_⊥‖² + k (d·u)² (identity for k = 1)."""
-        if self.depth_dir is None:
-            return d
-        return d + self.depth_gain * (d * self.depth_dir).sum(-1, keepdim=True) * self.depth_dir
+        """The hand translation anchor's M_t d_t (`reg_transl_depth`)."""
+        return self._weighted(d, self.hand_depth)
 
     def initial_variables(self) -> tuple[torch.Tensor, ...]:
         """(θ, Δω, τ cm) of the hand, then (δω_o, δτ_o cm) of the object with `refine_object`."""
@@ -422,7 +440,8 @@ class HOIObjective:
         if obj_rot is None or obj_t_cm is None:
             return self.pose0.new_zeros(())
         cfg = self.cfg
-        return (cfg.reg_object_rot * _mean_sq(obj_rot) + cfg.reg_object_transl * _mean_sq(obj_t_cm)
+        return (cfg.reg_object_rot * _mean_sq(obj_rot)
+                + cfg.reg_object_transl * _mean_sq(self._weighted(obj_t_cm, self.object_depth))
                 + cfg.reg_object_transl_accel * _mean_sq(_second_difference(self.obj_t * CM + obj_t_cm))
                 + cfg.reg_object_rot_accel * _mean_sq(_second_difference(obj_rot)))
 
