@@ -309,7 +309,8 @@ def test_anisotropic_translation_anchor_weighs_depth_apart(box):
     for step, expected in ((ray, 0.1), (across, 1.0)):
         t = t_cm + torch.as_tensor(step)   # 1 cm per frame
         assert float(objective._reg(pose, d_rot, t).detach()) == pytest.approx(expected, rel=1e-9)
-        assert float(_Regulariser.apply(pose, d_rot, t, objective).detach()) == pytest.approx(expected, rel=1e-9)
+        fused = _Regulariser.apply(pose, d_rot, t, objective).detach()
+        assert float(fused) == pytest.approx(expected, rel=1e-9)
     full = HOIObjective(hand64, init, box, poses, targets, HOISolveConfig(reg_transl_depth=0.1),
                         dtype=torch.float64, camera_centres=centres)
     variables = full.initial_variables()

@@ -58,7 +58,7 @@ class HOISolveConfig:
     log_every: int = 10
     threads: int = 1             # torch threads (see c2dex_flow.runtime.torch_threads)
     # sub-weights of L_reg (anchors to the initial estimate; temporal terms)
-    reg_pose: float = 15.0       # ‖θ − θ⁰‖²  (the pipeline's values, tuned on the dev set: docs/tuning.md)
+    reg_pose: float = 15.0       # ‖θ − θ⁰‖²  (variant paper_solve's; pipeline.yaml's: docs/tuning.md)
     reg_rot: float = 10.0        # ‖ω − ω⁰‖²
     reg_transl: float = 1.0      # ‖τ − τ⁰‖² (cm²)
     reg_transl_depth: float = 1.0   # × the anchor's along-ray part (1: the paper; needs the camera)
