@@ -26,6 +26,7 @@ from c2dex_flow.contacts.observe import observe_contacts
 from c2dex_flow.contacts.segments import stable_segments, wrist_in_object
 from c2dex_flow.contacts.stable import frame_targets, stable_contacts
 from c2dex_flow.geometry import ObjectModel
+from c2dex_flow.geometry.camera import camera_centres
 from c2dex_flow.hand import load_human_hand
 from c2dex_flow.hand.trajectory import pose_hand, trajectory_keypoints
 from c2dex_flow.hoi.solve import HOISolveConfig, solve_hoi
@@ -96,11 +97,12 @@ def main() -> None:
                             "iterations": args.iterations})
     # the solve's path and the plain reference (autograd through every term, torch.optim.Adam),
     # interleaved so that both see the same machine load
+    centres = camera_centres(track.camera.world_to_cam, track.n_frames)  # the depth anchor's rays
     runs: dict[bool, list] = {False: [], True: []}
     for _ in range(args.repeats):
         for reference in (False, True):
             runs[reference].append(solve_hoi(hand, track.hand, model, track.object.poses, targets, cfg,
-                                             reference=reference))
+                                             reference=reference, camera_centres=centres))
     fused, plain = runs[False], runs[True]
     per_it = 1e3 * statistics.median(r.per_iteration_s for r in fused)
     per_it_plain = 1e3 * statistics.median(r.per_iteration_s for r in plain)
