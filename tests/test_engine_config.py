@@ -115,3 +115,15 @@ def test_undeclared_parameter_read_fails_the_task(toy):
     proc = toy.c2dex("run", check=False)
     assert proc.returncode == 1
     assert "task 'summary' does not declare parameter 'load.repeat'" in proc.stdout
+
+
+def test_a_set_that_a_variant_shadows_is_warned(toy, caplog):
+    """A variant's own keys win over --set: the variant keeps its value, and the run says so."""
+    p = load_pipeline(toy.root / "pipeline.yaml", ["combine.offset=7.0"])
+    with caplog.at_level("WARNING", logger="c2dex_flow.flow.config"):
+        assert p.variant_params("shifted")["combine"]["offset"] == 5.0
+    assert "variant 'shifted' sets combine.offset itself: --set does not change it there" in caplog.text
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="c2dex_flow.flow.config"):
+        assert p.variant_params("base")["combine"]["offset"] == 7.0
+    assert not caplog.text

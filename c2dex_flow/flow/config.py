@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ast
+import logging
 import os
 import string
 from collections.abc import Mapping, Sequence
@@ -29,6 +30,8 @@ READABLE = {"sequence": ("sequence", "global"), "aggregate": ("sequence", "aggre
 RESULTS_PREFIX = "results/"  # export templates start with it (or not): both land under paths.results
 SOURCE = "source"  # the pseudo-input naming a sequence's raw files (from its dataset adapter)
 BASE_VARIANT = "base"  # the implicit variant with no overlay
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -133,7 +136,13 @@ class Pipeline:
             known = ", ".join(sorted(self.variants))
             raise PipelineError(f"{self.path}: unknown variant '{variant}'"
                                 f"{did_you_mean(variant, self.variants)} (known: {known})")
-        return P.overlay(self.params, self.variants[variant], f"{self.path}: variants.{variant}")
+        overlay = self.variants[variant]
+        shadowed = sorted(k for k in self.overrides for v in overlay
+                          if k == v or k.startswith(v + ".") or v.startswith(k + "."))
+        if shadowed:  # the variant's own keys win: a --set of them changes only the other variants
+            _log.warning("variant '%s' sets %s itself: --set does not change it there", variant,
+                         ", ".join(shadowed))
+        return P.overlay(self.params, overlay, f"{self.path}: variants.{variant}")
 
     def dataset(self, name: str | None) -> DatasetSpec:
         name = name or self.default_dataset
