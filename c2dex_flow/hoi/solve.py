@@ -295,11 +295,11 @@ class HOIObjective:
         self.tgt_cp = self.tgt_c.T.contiguous()
         self.near_f = self.near_v = None
         self.radius = float(np.linalg.norm(model.mesh.vertices, axis=1).max())
-        self.hand_depth = self._depth_metric("reg_transl_depth", init.transl, camera_centres)
-        self.object_depth = self._depth_metric("reg_object_transl_depth", object_poses[:, :3, 3],
+        self.hand_depth = self._along_ray_scaling("reg_transl_depth", init.transl, camera_centres)
+        self.object_depth = self._along_ray_scaling("reg_object_transl_depth", object_poses[:, :3, 3],
                                                camera_centres)
 
-    def _depth_metric(self, name: str, points: np.ndarray,
+    def _along_ray_scaling(self, name: str, points: np.ndarray,
                       camera_centres: np.ndarray | None) -> tuple[float, torch.Tensor] | None:
         """(√k − 1, the unit camera rays (T, 3) through `points`) for the anchor weight `name`'s
         k; None for k = 1 (isotropic)."""
@@ -315,11 +315,11 @@ class HOIObjective:
                                                      dtype=self.dtype)
 
     @staticmethod
-    def _weighted(d: torch.Tensor, metric: tuple[float, torch.Tensor] | None) -> torch.Tensor:
+    def _weighted(d: torch.Tensor, scaling: tuple[float, torch.Tensor] | None) -> torch.Tensor:
         """M_t d_t with M_t = I + (√k − 1) u_t u_tᵀ: ‖M d‖² = ‖d_⊥‖² + k (d·u)² (identity for k = 1)."""
-        if metric is None:
+        if scaling is None:
             return d
-        gain, u = metric
+        gain, u = scaling
         return d + gain * (d * u).sum(-1, keepdim=True) * u
 
     def depth_weighted(self, d: torch.Tensor) -> torch.Tensor:

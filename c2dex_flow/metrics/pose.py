@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from c2dex_flow.metrics.contact import to_object_frame
+
 
 def mpjpe(pred: np.ndarray, gt: np.ndarray) -> float:
     """Mean per-joint position error over frames and joints (same units as the input)."""
@@ -61,11 +63,8 @@ def object_relative_depth_error(kp: np.ndarray, object_poses: np.ndarray, true_k
     contact consistency is meant to remove. A hand and object moved together along the ray
     score 0; the hand alone moved by d along the ray scores |d|; a lateral move scores ≈ 0.
     """
-    def local(points, poses):
-        return np.einsum("tji,tkj->tki", poses[:, :3, :3], points - poses[:, None, :3, 3])
-
     P = np.asarray(true_object_poses, np.float64)
-    rel = local(np.asarray(kp, np.float64), np.asarray(object_poses, np.float64))
+    rel = to_object_frame(np.asarray(kp, np.float64), np.asarray(object_poses, np.float64))
     on_true = np.einsum("tij,tkj->tki", P[:, :3, :3], rel) + P[:, None, :3, 3]
     true_kp = np.asarray(true_kp, np.float64)
     offset = (on_true - true_kp).mean(axis=1)
