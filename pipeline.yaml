@@ -21,6 +21,7 @@ datasets:
   synth4_dev: {adapter: synthetic, root: data/dev4}            # docs/tuning.md: synthhoi-v4 dev set (seed 4111)
   synth4_accept: {adapter: synthetic, root: data/accept4_1}   # docs/tuning.md: synthhoi-v4 (seed 4222), issue 20's acceptance on v4
   synth3_accept12: {adapter: synthetic, root: data/accept12}  # docs/tuning.md: synthhoi-v3 (seed 1212, 20 seqs), generated before the depth anchor was chosen on dev, run after
+  synth3_accept13: {adapter: synthetic, root: data/accept13}  # docs/tuning.md: synthhoi-v3 (seed 1313, 20 seqs), generated before the ray-only object fusion was judged on dev
   synth4_accept2: {adapter: synthetic, root: data/accept4_2}  # docs/tuning.md: synthhoi-v4 (seed 4333), generated after the approach clearance was fixed on dev
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
@@ -127,6 +128,7 @@ params:
     reg_pose_velocity: 50.0
     contact_scale: 0.0     # cm: > 0 makes L_contact robust (Geman–McClure; our option, hoi/solve.py; 2 until 2026-12-24)
     refine_object: false   # true: the object's pose shares the correction (our option, issue 23; hoi/solve.py)
+    object_freedom: pose   # pose: its rotation and translation; depth: its translation along the camera ray only
     reg_object_rot: 10.0   # its L_reg sub-weights: anchors to the imported poses …
     reg_object_transl: 1.0
     reg_object_transl_depth: 1.0  # × its along-ray part (as reg_transl_depth)
@@ -199,6 +201,9 @@ variants:
   # issue 23 (docs/tuning.md "The depth anchor"): the object's pose shares the correction with
   # its along-ray anchor as weak as the hand's, so that the two meet in depth (not adopted: CD worse)
   fuse_depth: {hoi.refine_object: true, hoi.reg_object_transl_depth: 0.01}
+  # issue 23: the object moves along its camera ray only (no rotation, no lateral step), its
+  # along-ray anchor as weak as the hand's: the two estimates' depths weighed alike
+  fuse_ray: {hoi.refine_object: true, hoi.object_freedom: depth, hoi.reg_object_transl_depth: 0.01}
   # the HOI solve's weights before the depth anchor (until 2026-12-24): isotropic anchor, robust pull
   paper_solve: {hoi.reg_transl_depth: 1.0, hoi.w_contact: 8.0, hoi.reg_pose: 15.0, hoi.contact_scale: 2.0}
 
@@ -474,7 +479,7 @@ checks:
   segments: {eps_theta: {above: 0}, eps_trans: {above: 0}, eps_rot: {above: 0}, smooth: {min: 0}}
   hoi: {iterations: {min: 0}, lr: {above: 0}, near_band: {above: 0}, refresh_every: {min: 1}, log_every: {min: 1},
         contact_scale: {min: 0}, reg_transl_depth: {above: 0},
-        reg_object_transl_depth: {above: 0}}
+        reg_object_transl_depth: {above: 0}, object_freedom: {choices: [pose, depth]}}
   sim:
     scene: {collision: {choices: [proxies, description]}, wrist_path: {choices: [track, interpolate, hold]},
             mass_source: {choices: [ycb, density]}, weld_timeconst: {above: 0}}

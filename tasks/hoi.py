@@ -192,7 +192,7 @@ def hoi_eval(ctx):
 
 METRIC_COLUMNS = ["pen_max_mm", "pen_frac_5mm", "contact_precision", "contact_recall", "contact_f1",
                   "target_err_mm", "n_stable_contacts", "mpjpe_mm", "rr_mpjpe_mm", "pmpjpe_mm",
-                  "obj_mpjpe_mm", "obj_depth_mm", "jitter_mm", "sd_cm", "cd_cm2", "f5_pct",
+                  "obj_mpjpe_mm", "obj_depth_mm", "obj_t_depth_mm", "jitter_mm", "sd_cm", "cd_cm2", "f5_pct",
                   "obs_precision", "obs_recall", "target_precision", "target_recall", "est_pen_max_mm"]
 
 

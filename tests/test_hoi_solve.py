@@ -348,3 +348,92 @@ def test_a_weak_depth_anchor_lets_contacts_move_the_hand_along_the_ray(hand, box
         moved[k] = (float(along.mean()), float(np.linalg.norm(d - along[:, None] * ray, axis=1).mean()))
     assert moved[0.05][0] > moved[1.0][0] + 0.003
     assert moved[0.05][1] <= moved[1.0][1] + 0.001
+
+
+# -- the object along its camera ray only (`object_freedom: depth`) ------------------------------
+
+RAY_CAMERA = np.array([0.3, -0.5, 0.6])   # oblique: the object's ray mixes all three axes
+
+
+def _ray_objective(hand_model, box, **cfg):
+    init, poses, targets = _deep_case(T=4)
+    centres = np.tile(RAY_CAMERA, (len(poses), 1))
+    config = HOISolveConfig(refine_object=True, object_freedom="depth", reg_object_transl_depth=0.1, **cfg)
+    return HOIObjective(hand_model, init, box, poses, targets, config, dtype=torch.float64,
+                        camera_centres=centres), poses, centres
+
+
+@pytest.mark.parametrize("path", ["plain", "fused"])
+@pytest.mark.parametrize("term", ["contact", "sdf", "reg"])
+def test_object_depth_variable_matches_finite_differences(term, path, box):
+    hand64 = load_human_hand("anny", dtype=torch.float64)
+    objective, _, _ = _ray_objective(hand64, box)
+    variables = objective.initial_variables()
+    assert [tuple(x.shape) for x in variables[3:]] == [(4, 1)]   # one step per frame
+    _moved(variables, steps=(0.05, 0.02, 0.1, 0.3))
+    objective.refresh(*variables)
+    evaluate = objective if path == "plain" else objective.fused
+    assert float(evaluate(*variables)[term].detach()) > 0  # the term acts
+    _directional_check(lambda: evaluate(*variables)[term], list(variables[3:]))
+
+
+def test_object_depth_fused_gradients_equal_the_plain_ones(box):
+    hand64 = load_human_hand("anny", dtype=torch.float64)
+    objective, _, _ = _ray_objective(hand64, box)
+    variables = objective.initial_variables()
+    _moved(variables, steps=(0.05, 0.02, 0.1, 0.3))
+    (plain, g_plain), (fused, g_fused) = _both_paths(objective, variables)
+    for k in plain:
+        assert fused[k] == pytest.approx(plain[k], rel=1e-10), k
+    for a, b in zip(g_plain, g_fused, strict=True):
+        assert torch.allclose(a, b, rtol=1e-8, atol=1e-11)
+    assert float(g_fused[3].norm()) > 0   # the object is pulled
+
+
+def test_object_depth_anchor_value(box):
+    """The anchor of a step s along the ray is reg_object_transl · k_o · s² (no lateral part)."""
+    hand64 = load_human_hand("anny", dtype=torch.float64)
+    objective, _, _ = _ray_objective(hand64, box, reg_object_transl=2.0, reg_object_transl_accel=0.0)
+    s = torch.full((4, 1), 3.0, dtype=torch.float64)
+    value = objective._object_reg(*objective.object_correction((s,)))
+    assert float(value) == pytest.approx(2.0 * 0.1 * 9.0, rel=1e-9)
+
+
+def test_object_moves_along_its_ray_only(hand, box):
+    """A hand pressed into the box, no targets: with `object_freedom: depth` the SDF term moves
+    the object, only along its camera ray (no lateral step, the rotation exactly the imported
+    one), and less penetration remains than with the object fixed."""
+    T = 4
+    init = _pressed_hand(T, depth=0.008)
+    poses = np.tile(np.eye(4), (T, 1, 1))
+    centres = np.tile(RAY_CAMERA, (T, 1))
+    empty = (np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)))
+    cfg = dict(iterations=150, refine_object=True, reg_object_transl_depth=0.1)
+    ray_only = solve_hoi(hand, init, box, poses, empty, HOISolveConfig(object_freedom="depth", **cfg),
+                         camera_centres=centres)
+    fixed = solve_hoi(hand, init, box, poses, empty, HOISolveConfig(iterations=150), camera_centres=centres)
+    ray = -RAY_CAMERA / np.linalg.norm(RAY_CAMERA)
+    step = ray_only.object_poses[:, :3, 3] - poses[:, :3, 3]
+    along = step @ ray
+    assert np.abs(along).min() > 0.001                              # it moved …
+    assert np.abs(step - along[:, None] * ray).max() < 1e-6          # … along the ray only
+    assert np.array_equal(ray_only.object_poses[:, :3, :3], poses[:, :3, :3])
+
+    def pen(track, object_poses):
+        verts = trajectory_vertices(hand, track)
+        with torch.no_grad():
+            local = torch.as_tensor(to_object_frame(verts, object_poses), dtype=torch.float32)
+            return penetration(box.sdf(local).numpy())[0]
+
+    assert pen(ray_only.hand, ray_only.object_poses) < 0.9 * pen(fixed.hand, poses)
+
+
+def test_object_depth_needs_the_camera_and_a_known_freedom(box):
+    hand64 = load_human_hand("anny", dtype=torch.float64)
+    init, poses, targets = _deep_case(T=4)
+    with pytest.raises(ValueError, match="camera centres"):
+        HOIObjective(hand64, init, box, poses, targets,
+                     HOISolveConfig(refine_object=True, object_freedom="depth"))
+    with pytest.raises(ValueError, match="object_freedom must be one of pose, depth, got 'ray'"):
+        HOIObjective(hand64, init, box, poses, targets,
+                     HOISolveConfig(refine_object=True, object_freedom="ray"))

@@ -1,9 +1,11 @@
 """Pose metrics on cases with known answers."""
 
 import numpy as np
+import pytest
 from scipy.spatial.transform import Rotation
 
 from c2dex_flow.metrics.pose import (
+    along_ray_error,
     mpjpe,
     object_relative_depth_error,
     pa_mpjpe,
@@ -63,3 +65,18 @@ def test_object_relative_depth_error_is_the_hands_depth_relative_to_its_object()
     turned[:, :3, :3] = R @ poses[:, :3, :3]
     turned[:, :3, 3] = poses[:, :3, 3] @ R.T
     assert score(true_kp @ R.T, turned) < 1e-9
+
+
+def test_along_ray_error_is_the_depth_part_of_a_points_error():
+    """|offset·u| averaged over frames: a step along the ray scores its length (either sign), a
+    step across it scores 0."""
+    T = 4
+    centres = np.tile([0.1, -0.2, 0.0], (T, 1))
+    true = np.tile([0.0, 0.0, 0.6], (T, 1)) + np.arange(T)[:, None] * 0.01
+    ray = (true - centres) / np.linalg.norm(true - centres, axis=1, keepdims=True)
+    side = np.cross(ray, [1.0, 0.0, 0.0])
+    side /= np.linalg.norm(side, axis=1, keepdims=True)
+    signs = np.array([1.0, -1.0, 1.0, -1.0])[:, None]
+    assert along_ray_error(true + 0.02 * signs * ray, true, true, centres) == pytest.approx(0.02)
+    assert along_ray_error(true + 0.05 * side, true, true, centres) < 1e-12
+    assert along_ray_error(true, true, true, centres) == 0.0

@@ -105,4 +105,8 @@ def test_refine_object_variant_moves_the_object(project):
     assert float(by[("full", "truth")]["obj_mpjpe_mm"]) == 0.0
     assert float(by[("full", "truth")]["obj_depth_mm"]) == 0.0
     assert 0 < float(init["obj_depth_mm"]) <= float(init["obj_mpjpe_mm"])   # a part of the relative error
+    # the object's own depth error: 0 for the truth, the tracker's for init, moved by refine_obj
+    assert float(by[("full", "truth")]["obj_t_depth_mm"]) == 0.0
+    assert float(init["obj_t_depth_mm"]) > 0 and full["obj_t_depth_mm"] == init["obj_t_depth_mm"]
+    assert moved["obj_t_depth_mm"] != init["obj_t_depth_mm"]
     assert float(moved["obj_mpjpe_mm"]) > 0 and moved["obj_mpjpe_mm"] != full["obj_mpjpe_mm"]

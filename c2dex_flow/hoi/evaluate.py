@@ -29,7 +29,13 @@ from c2dex_flow.metrics.contact import (
     to_object_frame,
 )
 from c2dex_flow.metrics.object import posed_chamfer
-from c2dex_flow.metrics.pose import mpjpe, object_relative_depth_error, pa_mpjpe, root_relative_mpjpe
+from c2dex_flow.metrics.pose import (
+    along_ray_error,
+    mpjpe,
+    object_relative_depth_error,
+    pa_mpjpe,
+    root_relative_mpjpe,
+)
 from c2dex_flow.sim.displacement import SDConfig, hand_pieces, simulation_displacement
 
 MM, CM = 1e3, 1e2
@@ -91,6 +97,7 @@ def _score(hand_model, track: HOITrack, world: np.ndarray, kp: np.ndarray, truth
            "rr_mpjpe_mm": MM * root_relative_mpjpe(kp, truth.keypoints),
            "obj_mpjpe_mm": MM * _object_relative_mpjpe(kp, track.object.poses, truth),
            "obj_depth_mm": MM * _object_relative_depth(kp, track.object.poses, truth),
+           "obj_t_depth_mm": MM * _object_depth(track.object.poses, truth),
            "pmpjpe_mm": MM * pa_mpjpe(kp, truth.keypoints),
            "jitter_mm": MM * contact_jitter(local, truth.contact, truth.held),
            "sd_cm": CM * _sd(world, pieces, truth, cfg), "cd_cm2": cd, "f5_pct": f5,
@@ -120,6 +127,17 @@ def _object_relative_depth(kp: np.ndarray, object_poses: np.ndarray, truth: Trut
     centres = camera_centres(truth.track.camera.world_to_cam, truth.n_frames)[held]
     return object_relative_depth_error(kp[held], object_poses[held], truth.keypoints[held],
                                        truth.track.object.poses[held], centres)
+
+
+def _object_depth(object_poses: np.ndarray, truth: Truth) -> float:
+    """`along_ray_error` of the object's origin (its tracked or refined pose) over the true held
+    frames (the frames the hand's depth can inform); NaN without held frames."""
+    held = np.flatnonzero(truth.held)
+    if not len(held):
+        return float("nan")
+    true_t = truth.track.object.poses[held, :3, 3]
+    centres = camera_centres(truth.track.camera.world_to_cam, truth.n_frames)[held]
+    return along_ray_error(object_poses[held, :3, 3], true_t, true_t, centres)
 
 
 def score_contacts(targets: tuple[np.ndarray, np.ndarray, np.ndarray], n_stable: int,

@@ -25,6 +25,12 @@ Terms (units chosen so that the default weights 8.0 / 0.01 / 10.0 balance):
   the contacts move the hand in depth while the image keeps it in place laterally;
   `reg_object_transl_depth` does the same for the object's anchor under `refine_object`, so
   that hand and object meet in depth between their two estimates.
+- `object_freedom: depth` (with `refine_object`) keeps the object's correction to a per-frame
+  step s_t along the camera ray through its imported position, δτ_o = s_t·u_o,t, and its
+  rotation fixed: the monocular tracker's error is mostly depth (its scale ambiguity and
+  jumps), and a free 6-DoF correction moves the object where the image holds it (CD worse,
+  docs/tuning.md). The anchor is then h·k_o·s² (h = `reg_object_transl`, k_o =
+  `reg_object_transl_depth`), the smoothness term i·‖Δ²(τ⁰_o + s u_o)‖².
 Adam, lr 0.005 on all variables (translation in centimetres, rotations in radians).
 """
 
@@ -44,6 +50,7 @@ from ..runtime import torch_threads
 
 MM = 1000.0
 CM = 100.0
+OBJECT_FREEDOMS = ("pose", "depth")
 
 
 @dataclass(frozen=True)
@@ -68,6 +75,7 @@ class HOISolveConfig:
     contact_scale: float = 2.0   # cm: > 0 makes L_contact robust (Geman–McClure with this scale; 0: squared)
     # the object's pose as a variable too (our option; off: the paper's fixed object)
     refine_object: bool = False
+    object_freedom: str = "pose"          # pose: δω_o, δτ_o; depth: δτ_o along the camera ray only
     reg_object_rot: float = 10.0          # ‖δω_o‖²
     reg_object_transl: float = 1.0        # ‖δτ_o‖² (cm²)
     reg_object_transl_depth: float = 1.0  # × its along-ray part (as `reg_transl_depth`, the object's ray)
@@ -87,6 +95,12 @@ class SolveResult:
 def _mean_sq(x: torch.Tensor) -> torch.Tensor:
     """Mean over rows of the squared norm of the last axis; 0 for no rows."""
     return x.pow(2).sum(-1).mean() if x.shape[0] else x.new_zeros(())
+
+
+def _unit_rays(points: np.ndarray, camera_centres: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
+    """(T, 3) unit camera rays from each frame's camera centre (T, 3) through `points` (T, 3)."""
+    ray = np.asarray(points, np.float64) - np.asarray(camera_centres, np.float64).reshape(-1, 3)
+    return torch.tensor(ray / np.linalg.norm(ray, axis=1, keepdims=True), dtype=dtype)
 
 
 def _second_difference(x: torch.Tensor) -> torch.Tensor:
@@ -190,7 +204,7 @@ class _VertexTerms(torch.autograd.Function):
                 scale = grad_sdf if term == "sdf" else grad_contact
                 g_R.index_add_(0, frames, rows_R * scale)
                 g_t.index_add_(0, frames, rows_t * scale)
-            g_R = g_R.view(T, 3, 3)
+            g_R = g_R.view(T, 3, 3) if ctx.needs_input_grad[1] else None
         return out.view(ctx.shape), g_R, g_t, None
 
 
@@ -272,6 +286,9 @@ class HOIObjective:
             if bad.any():
                 frame = int(np.flatnonzero(bad)[0])
                 raise ValueError(f"initial hand {name} contains NaN or inf at frame {frame}")
+        if cfg.object_freedom not in OBJECT_FREEDOMS:
+            raise ValueError(f"object_freedom must be one of {', '.join(OBJECT_FREEDOMS)}, "
+                             f"got {cfg.object_freedom!r}")
         self.hand_model, self.model, self.cfg, self.init, self.dtype = hand_model, model, cfg, init, dtype
         self.T = T
         as_t = lambda a: torch.tensor(np.asarray(a), dtype=dtype)  # noqa: E731 (copies: inputs may be read-only)
@@ -297,7 +314,12 @@ class HOIObjective:
         self.radius = float(np.linalg.norm(model.mesh.vertices, axis=1).max())
         self.hand_depth = self._along_ray_scaling("reg_transl_depth", init.transl, camera_centres)
         self.object_depth = self._along_ray_scaling("reg_object_transl_depth", object_poses[:, :3, 3],
-                                               camera_centres)
+                                                    camera_centres)
+        self.depth_only = cfg.refine_object and cfg.object_freedom == "depth"
+        if self.depth_only:
+            if camera_centres is None:
+                raise ValueError("object_freedom 'depth' needs the camera centres (the along-ray direction)")
+            self.object_ray = _unit_rays(object_poses[:, :3, 3], camera_centres, dtype)
 
     def _along_ray_scaling(self, name: str, points: np.ndarray,
                       camera_centres: np.ndarray | None) -> tuple[float, torch.Tensor] | None:
@@ -310,9 +332,7 @@ class HOIObjective:
             raise ValueError(f"{name} must be > 0, got {k}")
         if camera_centres is None:
             raise ValueError(f"{name} != 1 needs the camera centres (the along-ray direction)")
-        ray = np.asarray(points, np.float64) - np.asarray(camera_centres, np.float64).reshape(-1, 3)
-        return float(np.sqrt(k) - 1.0), torch.tensor(ray / np.linalg.norm(ray, axis=1, keepdims=True),
-                                                     dtype=self.dtype)
+        return float(np.sqrt(k) - 1.0), _unit_rays(points, camera_centres, self.dtype)
 
     @staticmethod
     def _weighted(d: torch.Tensor, scaling: tuple[float, torch.Tensor] | None) -> torch.Tensor:
@@ -327,20 +347,33 @@ class HOIObjective:
         return self._weighted(d, self.hand_depth)
 
     def initial_variables(self) -> tuple[torch.Tensor, ...]:
-        """(θ, Δω, τ cm) of the hand, then (δω_o, δτ_o cm) of the object with `refine_object`."""
+        """(θ, Δω, τ cm) of the hand, then with `refine_object` the object's: (δω_o, δτ_o cm),
+        or (s cm (T, 1),) with `object_freedom: depth`."""
         hand = (self.pose0.clone().requires_grad_(True), torch.zeros(self.T, 3, dtype=self.dtype,
                 requires_grad=True), self.t0_cm.clone().requires_grad_(True))
         if not self.cfg.refine_object:
             return hand
-        return hand + tuple(torch.zeros(self.T, 3, dtype=self.dtype, requires_grad=True) for _ in range(2))
+        shapes = [(self.T, 1)] if self.depth_only else [(self.T, 3), (self.T, 3)]
+        return hand + tuple(torch.zeros(shape, dtype=self.dtype, requires_grad=True) for shape in shapes)
+
+    def object_correction(self, object_vars: tuple[torch.Tensor, ...]
+                          ) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        """(δω_o or None, δτ_o cm or None) of the object's variables (none: the imported poses)."""
+        if not object_vars:
+            return None, None
+        if self.depth_only:
+            (s,) = object_vars
+            return None, s * self.object_ray
+        obj_rot, obj_t_cm = object_vars
+        return obj_rot, obj_t_cm
 
     def object_pose(self, obj_rot: torch.Tensor | None = None,
                     obj_t_cm: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-        """The object's rotations (T, 3, 3) and positions (T, 3, m) for its variables; the
-        imported poses without them."""
-        if obj_rot is None or obj_t_cm is None:
-            return self.obj_R, self.obj_t
-        return axis_angle_to_matrix(obj_rot) @ self.obj_R, self.obj_t + obj_t_cm / CM
+        """The object's rotations (T, 3, 3) and positions (T, 3, m) for its corrections (each
+        None: the imported one)."""
+        R = self.obj_R if obj_rot is None else axis_angle_to_matrix(obj_rot) @ self.obj_R
+        t = self.obj_t if obj_t_cm is None else self.obj_t + obj_t_cm / CM
+        return R, t
 
     def posed(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor):
         """The hand model's output (`HandOutput`) for the variables: world frame, metres."""
@@ -351,10 +384,11 @@ class HOIObjective:
         return self.posed(pose, d_rot, t_cm).vertices   # (T, V, 3) world, metres
 
     def refresh(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor,
-                obj_rot: torch.Tensor | None = None, obj_t_cm: torch.Tensor | None = None) -> None:
+                *object_vars: torch.Tensor) -> None:
         """Re-select the (frame, vertex) pairs close enough to the object to need the SDF."""
         with torch.no_grad():
-            self._select(self.posed(pose, d_rot, t_cm).planar_vertices, *self.object_pose(obj_rot, obj_t_cm))
+            self._select(self.posed(pose, d_rot, t_cm).planar_vertices,
+                         *self.object_pose(*self.object_correction(object_vars)))
 
     def _select(self, planar: torch.Tensor, obj_R: torch.Tensor, obj_t: torch.Tensor) -> None:
         """The near pairs from planar vertices (3, V, T) for object poses (T, 3, 3), (T, 3), in
@@ -381,10 +415,10 @@ class HOIObjective:
             self.near_t = obj_tp.index_select(1, self.near_f)           # (3, P)
 
     def __call__(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor,
-                 obj_rot: torch.Tensor | None = None, obj_t_cm: torch.Tensor | None = None,
-                 refresh: bool = False) -> dict[str, torch.Tensor]:
+                 *object_vars: torch.Tensor, refresh: bool = False) -> dict[str, torch.Tensor]:
         cfg, T = self.cfg, self.T
         v = self.vertices(pose, d_rot, t_cm)
+        obj_rot, obj_t_cm = self.object_correction(object_vars)
         obj_R, obj_t = self.object_pose(obj_rot, obj_t_cm)
         if refresh or self.near_f is None:
             self._select(v.detach().permute(2, 1, 0), obj_R, obj_t)
@@ -393,7 +427,7 @@ class HOIObjective:
         local = torch.bmm(v - obj_t[:, None], obj_R)[f, i]
         sdf = torch.relu(-self.model.sdf(local) * MM).pow(2).sum() / T
         if len(self.tgt_f):
-            if obj_rot is None or obj_t_cm is None:   # as `object_pose`: the imported poses
+            if not object_vars:   # the imported poses
                 target = self.tgt_x
             else:  # targets fixed in the object's frame move with it
                 target = torch.einsum("kji,ki->kj", obj_R[self.tgt_f], self.tgt_c) + obj_t[self.tgt_f]
@@ -410,13 +444,13 @@ class HOIObjective:
         return {"total": total, "contact": contact, "sdf": sdf, "reg": reg}
 
     def fused(self, pose: torch.Tensor, d_rot: torch.Tensor, t_cm: torch.Tensor,
-              obj_rot: torch.Tensor | None = None, obj_t_cm: torch.Tensor | None = None,
-              refresh: bool = False) -> dict[str, torch.Tensor]:
+              *object_vars: torch.Tensor, refresh: bool = False) -> dict[str, torch.Tensor]:
         """`__call__`'s terms (the same values; gradients equal up to round-off) with L_contact
         and L_sdf as one node (`_VertexTerms`) on the hand's planar vertices and L_reg as
         another (`_Regulariser`): the solve's path; `__call__` is the plain reference."""
         cfg = self.cfg
         planar = self.posed(pose, d_rot, t_cm).planar_vertices
+        obj_rot, obj_t_cm = self.object_correction(object_vars)
         obj_R, obj_t = self.object_pose(obj_rot, obj_t_cm)
         if refresh or self.near_f is None:
             self._select(planar.detach(), obj_R, obj_t)
@@ -436,19 +470,22 @@ class HOIObjective:
 
     def _object_reg(self, obj_rot: torch.Tensor | None, obj_t_cm: torch.Tensor | None) -> torch.Tensor:
         """The object's part of L_reg (0 without object variables): anchors to the imported poses,
-        smoothness of the corrected translation and of the rotation's correction."""
-        if obj_rot is None or obj_t_cm is None:
+        smoothness of the corrected translation and of the rotation's correction (none with
+        `object_freedom: depth`, whose rotation stays the imported one)."""
+        if obj_t_cm is None:
             return self.pose0.new_zeros(())
         cfg = self.cfg
-        return (cfg.reg_object_rot * _mean_sq(obj_rot)
-                + cfg.reg_object_transl * _mean_sq(self._weighted(obj_t_cm, self.object_depth))
-                + cfg.reg_object_transl_accel * _mean_sq(_second_difference(self.obj_t * CM + obj_t_cm))
-                + cfg.reg_object_rot_accel * _mean_sq(_second_difference(obj_rot)))
+        reg = (cfg.reg_object_transl * _mean_sq(self._weighted(obj_t_cm, self.object_depth))
+               + cfg.reg_object_transl_accel * _mean_sq(_second_difference(self.obj_t * CM + obj_t_cm)))
+        if obj_rot is not None:
+            reg = reg + cfg.reg_object_rot * _mean_sq(obj_rot) + cfg.reg_object_rot_accel * _mean_sq(
+                _second_difference(obj_rot))
+        return reg
 
-    def object_poses(self, obj_rot: torch.Tensor, obj_t_cm: torch.Tensor) -> np.ndarray:
-        """(T, 4, 4) float64 object poses of the variables."""
+    def object_poses(self, *object_vars: torch.Tensor) -> np.ndarray:
+        """(T, 4, 4) float64 object poses of the object's variables."""
         with torch.no_grad():
-            R, t = self.object_pose(obj_rot, obj_t_cm)
+            R, t = self.object_pose(*self.object_correction(object_vars))
         out = np.tile(np.eye(4), (self.T, 1, 1))
         out[:, :3, :3], out[:, :3, 3] = R.numpy(), t.numpy()
         return out

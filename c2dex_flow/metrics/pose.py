@@ -67,7 +67,14 @@ def object_relative_depth_error(kp: np.ndarray, object_poses: np.ndarray, true_k
     rel = to_object_frame(np.asarray(kp, np.float64), np.asarray(object_poses, np.float64))
     on_true = np.einsum("tij,tkj->tki", P[:, :3, :3], rel) + P[:, None, :3, 3]
     true_kp = np.asarray(true_kp, np.float64)
-    offset = (on_true - true_kp).mean(axis=1)
-    ray = true_kp[:, 0] - np.asarray(camera_centres, np.float64)
+    return along_ray_error(on_true.mean(axis=1), true_kp.mean(axis=1), true_kp[:, 0], camera_centres)
+
+
+def along_ray_error(points: np.ndarray, true_points: np.ndarray, through: np.ndarray,
+                    camera_centres: np.ndarray) -> float:
+    """Mean over frames of |(p_t − p*_t)·u_t|: the along-ray part of a point's error (T, 3), u_t
+    the unit camera ray from the centre (T, 3) through `through` (T, 3, usually the true point)."""
+    ray = np.asarray(through, np.float64) - np.asarray(camera_centres, np.float64)
     ray /= np.linalg.norm(ray, axis=1, keepdims=True)
+    offset = np.asarray(points, np.float64) - np.asarray(true_points, np.float64)
     return float(np.abs(np.einsum("ti,ti->t", offset, ray)).mean())
