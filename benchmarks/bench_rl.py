@@ -25,7 +25,14 @@ or `--seq` a sequence folder:
   in the VecEnv's zero-action blocks (`train_physics_ms_per_env_frame`,
   `vecenv_physics_ms_per_env_frame`): the policy's exploration can make costlier physics than
   the reference motion the raw rate is measured on, and then the share, not the ratio, says how
-  much of training is overhead.
+  much of training is overhead;
+- the default refiner, `sim.refine: cem` (pipeline.yaml `sim.cem`): one feedback planning pass
+  (`plan_with_feedback`) timed for throughput — copy-frames per second, as physics steps against
+  the raw rollout's rate (`cem_vs_rollout`, the same goal of 0.5 as training: planning is this
+  refiner's training), the share of its wall time inside `mujoco.rollout` — and then the refiner
+  as `rl_refine` runs it (`plan_until_tracked`, budget and early stopping):
+  `cem_env_steps_budget`, `cem_env_steps` (copy-frames used), `cem_stopped`,
+  `cem_rl_refine_s_per_seq`. `--no-cem` skips it.
 
 Writes results/bench/rl.json.
 """
@@ -51,6 +58,7 @@ from c2dex_flow.hand.trajectory import trajectory_keypoints
 from c2dex_flow.retarget import InitConfig, retarget_init
 from c2dex_flow.robot import load_robot_hand
 from c2dex_flow.sim.batch import BatchSim, make_reference
+from c2dex_flow.sim.plan import PlannerConfig, plan_until_tracked, plan_with_feedback
 from c2dex_flow.sim.ppo import PPOConfig, rollout, train_residual
 from c2dex_flow.sim.rl_env import EnvConfig, ResidualEnv
 from c2dex_flow.sim.scene import SceneConfig, build_scene
@@ -153,6 +161,35 @@ def warp_rate(mj, index, ref, cfg: EnvConfig, worlds: int, frames: int) -> dict:
             "warp_physics_steps_per_s": round(frames * worlds * sim.substeps / dt, 1)}
 
 
+def cem_rates(mj, index, ref, env_cfg: EnvConfig, cem: PlannerConfig, raw_steps_per_s: float,
+              substeps: int) -> dict:
+    """The planner's throughput (one feedback pass) and its per-sequence cost (`plan_until_tracked`,
+    as `rl_refine` runs it), on the same scene as the VecEnv blocks."""
+    out: dict = {}
+    sim = BatchSim(mj, index, ref.fps, n=cem.samples, threads=cem.threads)
+    try:
+        _, res = plan_with_feedback(sim, BatchSim(mj, index, ref.fps, n=1), ref, env_cfg, cem)
+        rate = res.env_frames / res.seconds
+        out.update({"cem_samples": cem.samples, "cem_threads": cem.threads,
+                    "cem_pass_s": round(res.seconds, 2), "cem_pass_copy_frames": res.env_frames,
+                    "cem_copy_frames_per_s": round(rate, 1),
+                    "cem_vs_rollout": round(rate * substeps / raw_steps_per_s, 3), "goal_cem_vs_rollout": 0.5,
+                    "cem_physics_share": round(sim.physics_s / res.seconds, 3),
+                    "cem_physics_ms_per_copy_frame": round(1e3 * sim.physics_s / res.env_frames, 4)})
+    finally:
+        sim.close()
+    start = time.perf_counter()
+    sim = BatchSim(mj, index, ref.fps, n=cem.samples, threads=cem.threads)
+    try:
+        _, res = plan_until_tracked(sim, BatchSim(mj, index, ref.fps, n=1), ref, env_cfg, cem)
+    finally:
+        sim.close()
+    out.update({"cem_env_steps_budget": cem.budget, "cem_env_steps": res.env_frames,
+                "cem_passes": res.passes, "cem_stopped": res.stopped,
+                "cem_rl_refine_s_per_seq": round(time.perf_counter() - start, 2)})
+    return out
+
+
 def held_reference(ref, first: np.ndarray, frames: int, substeps: int) -> np.ndarray:
     """Substep controls (n, frames · substeps, ncontrol) of the reference from frames `first`
     on, the wrist target held per frame (no interpolation, no lead)."""
@@ -189,7 +226,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=16, help="timed blocks (pairs)")
     ap.add_argument("--warp", type=int, default=0, metavar="N",
                     help="also time the VecEnv on the MuJoCo Warp stepper with N worlds (needs '.[warp]')")
-    ap.add_argument("--no-train", action="store_true", help="skip the rl_refine timing")
+    ap.add_argument("--no-train", action="store_true", help="skip the rl_refine timing (PPO)")
+    ap.add_argument("--no-cem", action="store_true", help="skip the planner's timing (sim.refine: cem)")
+    ap.add_argument("--cem-budget", type=int, default=None,
+                    help="the planner's copy-frame budget (default: pipeline.yaml sim.cem.budget)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory(prefix="c2dex-bench-rl-") as tmp:
@@ -235,6 +275,9 @@ def main() -> None:
                        "goal_train_vs_rollout": 0.5,
                        "train_physics_share": round(sim.physics_s / res.seconds, 3),
                        "train_physics_ms_per_env_frame": round(1e3 * sim.physics_s / res.env_steps, 4)})
+    if not args.no_cem:
+        cem_params = {**params["sim"]["cem"], **({} if args.cem_budget is None else {"budget": args.cem_budget})}
+        result.update(cem_rates(mj, index, ref, env_cfg, PlannerConfig(**cem_params), med["raw"], substeps))
     write_result(args.out, result)
 
 

@@ -27,6 +27,11 @@ def test_bench_hoi_runs_on_its_own_sequence(tmp_path):
 
 
 def test_bench_rl_runs_on_its_own_sequence(tmp_path):
-    result = _bench("bench_rl.py", tmp_path / "rl.json", "--frames", "2", "--repeats", "2", "--no-train")
+    result = _bench("bench_rl.py", tmp_path / "rl.json", "--frames", "2", "--repeats", "2", "--no-train",
+                    "--cem-budget", "1")
     assert result["blocks"] == 2 and result["seq"].startswith("synth3_dev/seq_0000")
     assert result["vecenv_physics_steps_per_s"] > 0 and result["rollout_physics_steps_per_s"] > 0
+    # the planner: a pass simulated copy-frames, and the budget of 1 stopped it after its first pass
+    assert result["cem_pass_copy_frames"] > 0 and result["cem_vs_rollout"] > 0
+    assert result["cem_env_steps_budget"] == 1 and result["cem_env_steps"] >= 1
+    assert result["cem_stopped"] in ("open loop tracks", "tracks", "budget")
