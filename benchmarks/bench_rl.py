@@ -276,7 +276,9 @@ def main() -> None:
                        "train_physics_share": round(sim.physics_s / res.seconds, 3),
                        "train_physics_ms_per_env_frame": round(1e3 * sim.physics_s / res.env_steps, 4)})
     if not args.no_cem:
-        cem_params = {**params["sim"]["cem"], **({} if args.cem_budget is None else {"budget": args.cem_budget})}
+        cem_params = dict(params["sim"]["cem"])
+        if args.cem_budget is not None:
+            cem_params["budget"] = args.cem_budget
         result.update(cem_rates(mj, index, ref, env_cfg, PlannerConfig(**cem_params), med["raw"], substeps))
     write_result(args.out, result)
 
