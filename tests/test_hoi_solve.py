@@ -35,6 +35,14 @@ def _pressed_hand(T: int, depth: float = 0.008, seed: int = 0) -> HandTrajectory
     return HandTrajectory("right", pose, rot, transl, np.zeros(10), np.ones(T, bool), "anny")
 
 
+def _box_penetration(hand, box, track: HandTrajectory, object_poses: np.ndarray) -> float:
+    """The deepest penetration (m) of `track`'s hand into the box at `object_poses`."""
+    verts = trajectory_vertices(hand, track)
+    with torch.no_grad():
+        local = torch.as_tensor(to_object_frame(verts, object_poses), dtype=torch.float32)
+        return penetration(box.sdf(local).numpy())[0]
+
+
 def _directional_check(fn, params, eps=1e-5):
     """Compare ∇f·d with a central difference along a random direction d, for each parameter."""
     for i, p in enumerate(params):
@@ -207,7 +215,13 @@ def test_object_variables_match_finite_differences(term, path, box):
     objective = HOIObjective(hand64, init, box, poses, targets, REFINE, dtype=torch.float64)
     variables = objective.initial_variables()
     assert len(variables) == 5
-    _moved(variables)
+    _check_object_term(objective, variables, term, path, (0.05, 0.02, 0.1, 0.03, 0.2))
+
+
+def _check_object_term(objective, variables, term: str, path: str, steps) -> None:
+    """Off the initial point, `term` acts and its gradient in the object's variables matches
+    finite differences on the `path` ("plain" or "fused")."""
+    _moved(variables, steps)
     objective.refresh(*variables)
     evaluate = objective if path == "plain" else objective.fused
     assert float(evaluate(*variables)[term].detach()) > 0  # the term acts
@@ -278,16 +292,11 @@ def test_penetration_pushes_the_object_away(hand, box):
     poses = np.tile(np.eye(4), (T, 1, 1))
     empty = (np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)))
 
-    def pen(track, object_poses):
-        verts = trajectory_vertices(hand, track)
-        with torch.no_grad():
-            local = torch.as_tensor(to_object_frame(verts, object_poses), dtype=torch.float32)
-            return penetration(box.sdf(local).numpy())[0]
-
     fixed = solve_hoi(hand, init, box, poses, empty, HOISolveConfig(iterations=150))
     shared = solve_hoi(hand, init, box, poses, empty, HOISolveConfig(iterations=150, refine_object=True))
     assert (shared.object_poses[:, 2, 3] < -0.0015).all()
-    assert pen(shared.hand, shared.object_poses) < 0.9 * pen(fixed.hand, poses) < 0.9 * pen(init, poses)
+    assert _box_penetration(hand, box, shared.hand, shared.object_poses) < 0.9 * _box_penetration(
+        hand, box, fixed.hand, poses) < 0.9 * _box_penetration(hand, box, init, poses)
 
 
 def test_anisotropic_translation_anchor_weighs_depth_apart(box):
@@ -370,11 +379,7 @@ def test_object_depth_variable_matches_finite_differences(term, path, box):
     objective, _, _ = _ray_objective(hand64, box)
     variables = objective.initial_variables()
     assert [tuple(x.shape) for x in variables[3:]] == [(4, 1)]   # one step per frame
-    _moved(variables, steps=(0.05, 0.02, 0.1, 0.3))
-    objective.refresh(*variables)
-    evaluate = objective if path == "plain" else objective.fused
-    assert float(evaluate(*variables)[term].detach()) > 0  # the term acts
-    _directional_check(lambda: evaluate(*variables)[term], list(variables[3:]))
+    _check_object_term(objective, variables, term, path, (0.05, 0.02, 0.1, 0.3))
 
 
 def test_object_depth_fused_gradients_equal_the_plain_ones(box):
@@ -419,13 +424,8 @@ def test_object_moves_along_its_ray_only(hand, box):
     assert np.abs(step - along[:, None] * ray).max() < 1e-6          # … along the ray only
     assert np.array_equal(ray_only.object_poses[:, :3, :3], poses[:, :3, :3])
 
-    def pen(track, object_poses):
-        verts = trajectory_vertices(hand, track)
-        with torch.no_grad():
-            local = torch.as_tensor(to_object_frame(verts, object_poses), dtype=torch.float32)
-            return penetration(box.sdf(local).numpy())[0]
-
-    assert pen(ray_only.hand, ray_only.object_poses) < 0.9 * pen(fixed.hand, poses)
+    assert (_box_penetration(hand, box, ray_only.hand, ray_only.object_poses)
+            < 0.9 * _box_penetration(hand, box, fixed.hand, poses))
 
 
 def test_object_depth_needs_the_camera_and_a_known_freedom(box):

@@ -30,7 +30,8 @@ Terms (units chosen so that the default weights 8.0 / 0.01 / 10.0 balance):
   rotation fixed: the monocular tracker's error is mostly depth (its scale ambiguity and
   jumps), and a free 6-DoF correction moves the object where the image holds it (CD worse,
   docs/tuning.md). The anchor is then h·k_o·s² (h = `reg_object_transl`, k_o =
-  `reg_object_transl_depth`), the smoothness term i·‖Δ²(τ⁰_o + s u_o)‖².
+  `reg_object_transl_depth`), the smoothness term i·‖Δ²(τ⁰_o + s u_o)‖². On v3 dev it moved the
+  object farther from the truth too (docs/tuning.md, "The object along its camera ray only").
 Adam, lr 0.005 on all variables (translation in centimetres, rotations in radians).
 """
 
