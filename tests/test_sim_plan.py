@@ -10,7 +10,7 @@ import pytest
 from sim_scenes import FPS, cube, palm_carry
 
 from c2dex_flow.robot import load_robot_hand
-from c2dex_flow.sim.batch import BatchSim, make_reference
+from c2dex_flow.sim.batch import BatchSim, Reference, make_reference
 from c2dex_flow.sim.plan import PlannerConfig, execute, plan_residual
 from c2dex_flow.sim.ppo import tracking_error
 from c2dex_flow.sim.replay import replay
@@ -140,3 +140,66 @@ def test_passes_run_until_one_tracks_or_the_budget_is_spent(scene):
     assert not tracks(replay(BatchSim(model, index, FPS, n=1), ref), ref, loose)
     _, stopped = _in_copies(scene, plan_until_tracked, loose, strong)
     assert stopped.stopped == "tracks" and stopped.passes == 1
+
+
+def test_the_grip_term_costs_a_held_frame_without_fingertip_force():
+    """`w_grip` · exp(−ΣF/(m g)) over the fingertips the reference has in contact: a held frame
+    with no force costs `w_grip` more, one squeezed at the object's weight e⁻¹ of that, a frame
+    the reference does not hold nothing; without the forces it refuses."""
+    from dataclasses import replace
+
+    from c2dex_flow.sim.plan import frame_cost
+
+    frames, n, A = 3, 3, 8
+    eye, zero = np.tile(np.eye(3), (frames, 1, 1)), np.zeros((frames, 3))
+    active = np.zeros((frames, 5), bool)
+    active[1, :2] = True                         # frame 1: thumb and index hold
+    ref = Reference(np.zeros((frames, 1)), ["j"], np.zeros((frames, 1)), eye, zero, eye, zero, active, FPS)
+    rot, transl = np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3))
+    act, ok = np.zeros((n, A)), np.zeros(n, bool)
+    # copies: no force; the object's weight (2 N) on the holders; force on fingers not holding only
+    force = np.array([[0.0] * 5, [1.0, 1.0, 0, 0, 0], [0, 0, 9.0, 9.0, 9.0]])
+    grip = replace(CFG, w_grip=4.0)
+    base = frame_cost(rot, transl, ref, 1, act, ok, CFG, force, 2.0)
+    cost = frame_cost(rot, transl, ref, 1, act, ok, grip, force, 2.0) - base
+    # (the third: force on fingers not holding does not count)
+    assert cost == pytest.approx([4.0, 4.0 * np.exp(-1.0), 4.0])
+    assert np.array_equal(frame_cost(rot, transl, ref, 0, act, ok, grip, force, 2.0),
+                          frame_cost(rot, transl, ref, 0, act, ok, CFG, force, 2.0))
+    with pytest.raises(ValueError, match="w_grip needs the fingertip forces"):
+        frame_cost(rot, transl, ref, 1, act, ok, grip)
+    with pytest.raises(ValueError, match="w_grip must be ≥ 0"):
+        replace(CFG, w_grip=-1.0)
+
+
+def test_the_grip_term_makes_the_plan_press_the_fingertips():
+    """The cube on the palm under the fingers, the reference's fingers curled to half their
+    range (short of it) and every fingertip held: with only the grip term to lower (no object
+    error), the plan presses the fingertips on the cube, harder than the plan without it and
+    than replay (which does not touch it)."""
+    from dataclasses import replace
+
+    from c2dex_flow.sim.rl_env import object_weight
+
+    hand = load_robot_hand("inspire")
+    traj, obj, g = palm_carry(hand, T=T, height=0.0)
+    obj[:, 2, 3] += 0.05                      # 5 cm along the palm towards the fingers
+    model, index = build_scene(hand, cube(), obj[0], g, SceneConfig(table=False))
+    curl = 0.5 * model.actuator_ctrlrange[:, 1]
+    curl[:2] = 0.0                            # the thumb stays open
+    ref = make_reference(traj, index, obj, start=obj[0], ctrl=np.tile(curl, (T, 1)))
+    ref = replace(ref, contact_active=np.ones_like(ref.contact_active))
+    env = EnvConfig(num_envs=1, threads=1, finger_scale=0.5)
+    weight = object_weight(BatchSim(model, index, FPS, n=1))
+    squeeze = {"replay": replay(BatchSim(model, index, FPS, n=1), ref).tip_force}
+    for w in (0.0, 20.0):
+        cfg = replace(CFG, w_pos=0.0, w_rot=0.0, w_grip=w)
+        sim = BatchSim(model, index, FPS, n=cfg.samples, threads=cfg.threads)
+        try:
+            squeeze[w] = plan_residual(sim, ref, env, cfg).predicted.tip_force
+        finally:
+            sim.close()
+    term = {k: float(np.exp(-f[1:].sum(axis=1) / weight).mean()) for k, f in squeeze.items()}
+    assert term["replay"] == pytest.approx(1.0, abs=1e-3)   # replay never touches it
+    assert term[20.0] < 0.5 * term[0.0], term
+    assert squeeze[20.0][5:].sum(axis=1).mean() > 1.0

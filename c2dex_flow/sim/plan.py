@@ -15,7 +15,11 @@ plan, from the committed state at frame t:
 - each is rolled out in its own copy of the model and costs, per frame, `w_pos` · the
   object's distance (m) to the object trajectory the execution is asked to follow (the
   *reconstruction*: never the truth) + `w_rot` · its rotation error (rad) + `w_action` · the
-  mean squared action; a diverged copy costs `diverged_cost` per remaining frame;
+  mean squared action + `w_grip` · exp(−ΣF/(m g)) on frames where the reference holds the
+  object (ΣF: the normal force on the fingertips the reference has in contact, m g the
+  planning model's object weight; the grasp's squeeze is rewarded before the lift that it
+  makes possible, like ManipTrans' contact reward); a diverged copy costs `diverged_cost` per
+  remaining frame;
 - the `elites` cheapest give the next mean and standard deviation (`iterations` times);
 - the mean's first `commit` frames are executed in every copy and become the next committed
   state; the rest of the mean, shifted, warm-starts the next plan.
@@ -42,7 +46,7 @@ import numpy as np
 from .batch import BatchSim, Reference
 from .ppo import tracking_error, tracks
 from .replay import Executed, record
-from .rl_env import EnvConfig, ResidualEnv, _angle
+from .rl_env import EnvConfig, ResidualEnv, _angle, object_weight
 
 
 @dataclass(frozen=True)
@@ -61,6 +65,7 @@ class PlannerConfig:
     w_rot: float = 3.0          # per rad of object rotation error
     w_action: float = 2.0       # per unit mean squared action (0.05 let the residual wander before contact,
                                 # where every sample costs the same)
+    w_grip: float = 0.0         # per frame held in the reference without fingertip force (0: off)
     diverged_cost: float = 1e3  # per frame left after a copy diverged
     threads: int = 2
     feedback: bool = True       # re-plan from the executed state (plan_with_feedback), else open loop
@@ -79,6 +84,8 @@ class PlannerConfig:
             problems.append(f"commit ({self.commit}) must not exceed horizon ({self.horizon})")
         if not self.std > 0 or not self.min_std > 0:
             problems.append("std and min_std must be > 0")
+        if not self.w_grip >= 0:
+            problems.append(f"w_grip must be ≥ 0, got {self.w_grip}")
         if problems:
             raise ValueError("sim.cem: " + "; ".join(problems))
 
@@ -118,6 +125,7 @@ class _Model:
     def __init__(self, sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: PlannerConfig):
         self.sim, self.ref, self.cfg = sim, ref, cfg
         self.env = ResidualEnv(sim, ref, EnvConfig(**{**vars(env_cfg), "num_envs": sim.n}))
+        self.weight = object_weight(sim)
         self.frames = 0
 
     def step_cost(self, actions: np.ndarray, k: int) -> np.ndarray:
@@ -128,16 +136,24 @@ class _Model:
         self.sim.step(*env.targets(actions))
         self.frames += self.sim.n
         rot, transl = self.sim.object_pose()
-        return frame_cost(rot, transl, self.ref, k, actions, self.sim.diverged | was, self.cfg)
+        return frame_cost(rot, transl, self.ref, k, actions, self.sim.diverged | was, self.cfg,
+                          self.sim.tip_force, self.weight)
 
 
 def frame_cost(rot: np.ndarray, transl: np.ndarray, ref: Reference, k: int, actions: np.ndarray,
-               diverged: np.ndarray, cfg: PlannerConfig) -> np.ndarray:
+               diverged: np.ndarray, cfg: PlannerConfig, tip_force: np.ndarray | None = None,
+               weight: float = 1.0) -> np.ndarray:
     """(n,) the planner's cost of objects at (n, 3, 3), (n, 3) in frame k of `ref`, reached with
-    `actions` (n, A); `diverged` (n,) copies cost `cfg.diverged_cost`."""
+    `actions` (n, A) and fingertip normal forces `tip_force` (n, 5) N (needed with `cfg.w_grip`;
+    `weight`: the object's, N); `diverged` (n,) copies cost `cfg.diverged_cost`."""
     d = np.linalg.norm(transl - ref.obj_transl[k], axis=1)
     theta = _angle(rot, np.repeat(ref.obj_rot[k][None], len(rot), 0))
     cost = cfg.w_pos * d + cfg.w_rot * theta + cfg.w_action * np.mean(np.clip(actions, -1, 1) ** 2, axis=1)
+    if cfg.w_grip and ref.contact_active[k].any():
+        if tip_force is None:
+            raise ValueError("sim.cem: w_grip needs the fingertip forces")
+        squeeze = (np.nan_to_num(tip_force) * ref.contact_active[k]).sum(axis=1) / weight
+        cost = cost + cfg.w_grip * np.exp(-squeeze)
     return np.where(diverged | ~np.isfinite(cost), cfg.diverged_cost, cost)
 
 
@@ -249,8 +265,9 @@ def plan_with_feedback(sim: BatchSim, world: BatchSim, ref: Reference, env_cfg: 
 
     ex = record(world, 0, T, drive)
     open_cost, open_err, _ = _sequence_cost(model, env_cfg, np.zeros_like(actions))
-    return ex, PlanResult(actions, executed_cost(ex, ref, actions, cfg), open_cost, tracking_error(ex, ref),
-                          open_err, time.perf_counter() - start, model.frames, curve)
+    cost = executed_cost(ex, ref, actions, cfg, model.weight)
+    return ex, PlanResult(actions, cost, open_cost, tracking_error(ex, ref), open_err,
+                          time.perf_counter() - start, model.frames, curve)
 
 
 def plan_until_tracked(sim: BatchSim, world: BatchSim, ref: Reference, env_cfg: EnvConfig,
@@ -273,7 +290,8 @@ def plan_until_tracked(sim: BatchSim, world: BatchSim, ref: Reference, env_cfg: 
         predicted = execute(sim, ref, zero, env_cfg)
         frames += sim.n * (T - 1)
         if tracks(predicted, ref, env_cfg):
-            err, cost = tracking_error(predicted, ref), executed_cost(predicted, ref, zero, cfg)
+            err = tracking_error(predicted, ref)
+            cost = executed_cost(predicted, ref, zero, cfg, object_weight(sim))
             return (execute(world, ref, zero, env_cfg) if cfg.feedback else None), PlanResult(
                 zero, cost, cost, err, err, time.perf_counter() - start, frames, [],
                 passes=0, stopped="open loop tracks")
@@ -308,14 +326,16 @@ def _sequence_cost(model: _Model, env_cfg: EnvConfig, actions: np.ndarray
     0 in the model."""
     ex = execute(model.sim, model.ref, actions, env_cfg)
     model.frames += model.sim.n * (len(actions) - 1)
-    return executed_cost(ex, model.ref, actions, model.cfg), tracking_error(ex, model.ref), ex
+    return executed_cost(ex, model.ref, actions, model.cfg, model.weight), tracking_error(ex, model.ref), ex
 
 
-def executed_cost(ex: Executed, ref: Reference, actions: np.ndarray, cfg: PlannerConfig) -> float:
+def executed_cost(ex: Executed, ref: Reference, actions: np.ndarray, cfg: PlannerConfig,
+                  weight: float = 1.0) -> float:
     """The planner's cost (`frame_cost`, summed over frames 1…T−1) of an execution driven by the
-    residual sequence `actions` (T, 6 + nu)."""
+    residual sequence `actions` (T, 6 + nu); `weight`: the object's weight (N) `w_grip` divides by."""
     bad = ~np.isfinite(ex.obj_transl).all(axis=1)
-    return float(sum(frame_cost(ex.obj_rot[[k]], ex.obj_transl[[k]], ref, k, actions[[k]], bad[[k]], cfg)[0]
+    return float(sum(frame_cost(ex.obj_rot[[k]], ex.obj_transl[[k]], ref, k, actions[[k]], bad[[k]], cfg,
+                                ex.tip_force[[k]], weight)[0]
                      for k in range(1, ex.n_frames)))
 
 

@@ -75,6 +75,11 @@ def reference_tips(sim: BatchSim, ref: Reference) -> np.ndarray:
     return out
 
 
+def object_weight(sim: BatchSim) -> float:
+    """The scene's object weight m·|g| (N; at least 1e-6), what fingertip forces are measured in."""
+    return max(sim.index.mass * float(np.linalg.norm(sim.model.opt.gravity)), 1e-6)
+
+
 def _angle(Ra: np.ndarray, Rb: np.ndarray) -> np.ndarray:
     cos = (np.einsum("nij,nij->n", Ra, Rb) - 1) / 2
     return np.arccos(np.clip(np.nan_to_num(cos, nan=-1.0), -1.0, 1.0))
@@ -104,7 +109,7 @@ class ResidualEnv(VecEnv):
         self._wrist_q = quats_of(ref.wrist_rot)
         self._wrist_q_inv = quat_conj(self._wrist_q)
         self._obj_q_inv = quat_conj(quats_of(ref.obj_rot))
-        self.weight = max(sim.index.mass * float(np.linalg.norm(sim.model.opt.gravity)), 1e-6)
+        self.weight = object_weight(sim)
         self.frame = np.zeros(self.num_envs, int)
         self.residual_rsi = True
         self.reward_sum = 0.0
