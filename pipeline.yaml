@@ -96,7 +96,8 @@ params:
                            # | warp (MuJoCo Warp, CUDA where present; pip install '.[warp]'; sim/warp_stepper.py)
     refine: cem            # rl_refine's refiner: cem (receding-horizon CEM, sim/plan.py; dev: docs/tuning.md) | ppo
     cem: {samples: 32, horizon: 20, commit: 4, iterations: 4, elites: 6, std: 0.3, min_std: 0.05,
-          knots: 3, w_pos: 100.0, w_rot: 3.0, w_action: 2.0, w_grip: 0.0, diverged_cost: 1000.0, threads: 2,
+          knots: 3, w_pos: 100.0, w_rot: 3.0, w_action: 2.0, w_grip: 0.0, w_smooth: 0.0,
+          diverged_cost: 1000.0, threads: 2,
           feedback: true, seed: 0,
           budget: 300000, early_stop: true}         # c2dex_flow/sim/plan.py PlannerConfig; budget: copy-frames
                                                     # per sequence, passes until the execution tracks
@@ -206,6 +207,8 @@ variants:
   fuse_ray: {hoi.refine_object: true, hoi.object_freedom: depth, hoi.reg_object_transl_depth: 0.01}
   # the planner rewarded for fingertip force where the reference holds (sim/plan.py w_grip; docs/tuning.md)
   cem_grip: {sim.cem.w_grip: 5.0}
+  # the planner charged for the residual's change between frames (sim/plan.py w_smooth; docs/tuning.md)
+  cem_smooth: {sim.cem.w_smooth: 10.0}
   # the HOI solve's weights before the depth anchor (until 2026-12-24): isotropic anchor, robust pull
   paper_solve: {hoi.reg_transl_depth: 1.0, hoi.w_contact: 8.0, hoi.reg_pose: 15.0, hoi.contact_scale: 2.0}
 
@@ -497,7 +500,7 @@ checks:
     human: {piece_mass: {above: 0}, weld_stiffness: {above: 0}, weld_damping: {above: 0}, press: {min: 0}, gate: {min: 0}}
     cem: {samples: {min: 1}, horizon: {min: 1}, commit: {min: 1}, iterations: {min: 1}, elites: {min: 1},
           knots: {min: 1}, threads: {min: 1}, std: {above: 0}, min_std: {above: 0}, budget: {min: 1},
-          w_grip: {min: 0}}
+          w_grip: {min: 0}, w_smooth: {min: 0}}
   arm: {robot: {choices: [g1]}, waist: {choices: [locked, free]}, velocity_scale: {above: 0, max: 1},
         ik: {pos_tol: {above: 0}, rot_tol_deg: {above: 0}},
         sim: {kp_arm: {above: 0}, kd_arm: {above: 0}, kp_wrist: {above: 0}, kd_wrist: {above: 0},

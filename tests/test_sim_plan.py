@@ -203,3 +203,29 @@ def test_the_grip_term_makes_the_plan_press_the_fingertips():
     assert term["replay"] == pytest.approx(1.0, abs=1e-3)   # replay never touches it
     assert term[20.0] < 0.5 * term[0.0], term
     assert squeeze[20.0][5:].sum(axis=1).mean() > 1.0
+
+
+def test_the_smoothness_term_costs_the_change_of_the_action_and_makes_the_plan_smoother(scene):
+    """`w_smooth` · the mean squared change from the previous frame's action: its value per copy,
+    a refusal without the previous actions; and a plan that changes its residual less from frame
+    to frame than the plan without it."""
+    from dataclasses import replace
+
+    from c2dex_flow.sim.plan import frame_cost
+
+    model, index, ref = scene
+    n, A = 2, 6 + model.nu
+    rot, transl, ok = np.tile(np.eye(3), (n, 1, 1)), np.zeros((n, 3)), np.zeros(n, bool)
+    act, prev = np.zeros((n, A)), np.zeros((n, A))
+    act[1, 0] = 0.5                               # copy 1 moved its first action by 0.5
+    smooth = replace(CFG, w_smooth=8.0)
+    plain = frame_cost(rot, transl, ref, 5, act, ok, CFG)
+    added = frame_cost(rot, transl, ref, 5, act, ok, smooth, prev=prev) - plain
+    assert added == pytest.approx([0.0, 8.0 * 0.25 / A])
+    with pytest.raises(ValueError, match="w_smooth needs the previous frame's actions"):
+        frame_cost(rot, transl, ref, 5, act, ok, smooth)
+    with pytest.raises(ValueError, match="w_smooth must be ≥ 0"):
+        replace(CFG, w_smooth=-1.0)
+    jerk = {w: np.mean(np.diff(_plan(scene, replace(CFG, w_smooth=w)).actions[1:], axis=0) ** 2)
+            for w in (0.0, 200.0)}
+    assert jerk[200.0] < 0.7 * jerk[0.0], jerk      # measured 0.026 against 0.043

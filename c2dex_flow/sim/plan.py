@@ -18,8 +18,9 @@ plan, from the committed state at frame t:
   mean squared action + `w_grip` · exp(−ΣF/(m g)) on frames where the reference holds the
   object (ΣF: the normal force on the fingertips the reference has in contact, m g the
   planning model's object weight; the grasp's squeeze is rewarded before the lift that it
-  makes possible, like ManipTrans' contact reward); a diverged copy costs `diverged_cost` per
-  remaining frame;
+  makes possible, like ManipTrans' contact reward) + `w_smooth` · the mean squared change of
+  the action from the previous frame's (a jerk of the wrist or the fingers); a diverged copy
+  costs `diverged_cost` per remaining frame;
 - the `elites` cheapest give the next mean and standard deviation (`iterations` times);
 - the mean's first `commit` frames are executed in every copy and become the next committed
   state; the rest of the mean, shifted, warm-starts the next plan.
@@ -66,6 +67,7 @@ class PlannerConfig:
     w_action: float = 2.0       # per unit mean squared action (0.05 let the residual wander before contact,
                                 # where every sample costs the same)
     w_grip: float = 0.0         # per frame held in the reference without fingertip force (0: off)
+    w_smooth: float = 0.0       # per unit mean squared change of the action between frames (0: off)
     diverged_cost: float = 1e3  # per frame left after a copy diverged
     threads: int = 2
     feedback: bool = True       # re-plan from the executed state (plan_with_feedback), else open loop
@@ -84,8 +86,9 @@ class PlannerConfig:
             problems.append(f"commit ({self.commit}) must not exceed horizon ({self.horizon})")
         if not self.std > 0 or not self.min_std > 0:
             problems.append("std and min_std must be > 0")
-        if not self.w_grip >= 0:
-            problems.append(f"w_grip must be ≥ 0, got {self.w_grip}")
+        for name in ("w_grip", "w_smooth"):
+            if not getattr(self, name) >= 0:
+                problems.append(f"{name} must be ≥ 0, got {getattr(self, name)}")
         if problems:
             raise ValueError("sim.cem: " + "; ".join(problems))
 
@@ -128,8 +131,9 @@ class _Model:
         self.weight = object_weight(sim)
         self.frames = 0
 
-    def step_cost(self, actions: np.ndarray, k: int) -> np.ndarray:
-        """Step every copy with `actions` (n, A) to frame k; (n,) cost of the state reached."""
+    def step_cost(self, actions: np.ndarray, k: int, prev: np.ndarray) -> np.ndarray:
+        """Step every copy with `actions` (n, A) to frame k (`prev` (n, A): each copy's action of
+        frame k − 1); (n,) cost of the state reached."""
         env = self.env
         env.frame[:] = k - 1
         was = self.sim.diverged.copy()
@@ -137,15 +141,16 @@ class _Model:
         self.frames += self.sim.n
         rot, transl = self.sim.object_pose()
         return frame_cost(rot, transl, self.ref, k, actions, self.sim.diverged | was, self.cfg,
-                          self.sim.tip_force, self.weight)
+                          self.sim.tip_force, self.weight, prev)
 
 
 def frame_cost(rot: np.ndarray, transl: np.ndarray, ref: Reference, k: int, actions: np.ndarray,
                diverged: np.ndarray, cfg: PlannerConfig, tip_force: np.ndarray | None = None,
-               weight: float = 1.0) -> np.ndarray:
+               weight: float = 1.0, prev: np.ndarray | None = None) -> np.ndarray:
     """(n,) the planner's cost of objects at (n, 3, 3), (n, 3) in frame k of `ref`, reached with
     `actions` (n, A) and fingertip normal forces `tip_force` (n, 5) N (needed with `cfg.w_grip`;
-    `weight`: the object's, N); `diverged` (n,) copies cost `cfg.diverged_cost`."""
+    `weight`: the object's, N) from the actions `prev` (n, A) of frame k − 1 (needed with
+    `cfg.w_smooth`); `diverged` (n,) copies cost `cfg.diverged_cost`."""
     d = np.linalg.norm(transl - ref.obj_transl[k], axis=1)
     theta = _angle(rot, np.repeat(ref.obj_rot[k][None], len(rot), 0))
     cost = cfg.w_pos * d + cfg.w_rot * theta + cfg.w_action * np.mean(np.clip(actions, -1, 1) ** 2, axis=1)
@@ -154,13 +159,18 @@ def frame_cost(rot: np.ndarray, transl: np.ndarray, ref: Reference, k: int, acti
             raise ValueError("sim.cem: w_grip needs the fingertip forces")
         squeeze = (np.nan_to_num(tip_force) * ref.contact_active[k]).sum(axis=1) / weight
         cost = cost + cfg.w_grip * np.exp(-squeeze)
+    if cfg.w_smooth:
+        if prev is None:
+            raise ValueError("sim.cem: w_smooth needs the previous frame's actions")
+        change = np.clip(actions, -1, 1) - np.clip(prev, -1, 1)
+        cost = cost + cfg.w_smooth * np.mean(change ** 2, axis=1)
     return np.where(diverged | ~np.isfinite(cost), cfg.diverged_cost, cost)
 
 
-def _improve(model: _Model, snap, mean: np.ndarray, t: int, h: int, rng: np.random.Generator
-             ) -> tuple[np.ndarray, float]:
-    """CEM on the first `h` frames of `mean` (horizon, A) from the state `snap` at frame t:
-    (the new mean, the best sample's cost per frame)."""
+def _improve(model: _Model, snap, mean: np.ndarray, t: int, h: int, rng: np.random.Generator,
+             last: np.ndarray) -> tuple[np.ndarray, float]:
+    """CEM on the first `h` frames of `mean` (horizon, A) from the state `snap` at frame t,
+    where the action `last` (A,) was executed: (the new mean, the best sample's cost per frame)."""
     cfg, sim = model.cfg, model.sim
     A = mean.shape[1]
     mean = mean.copy()
@@ -172,8 +182,10 @@ def _improve(model: _Model, snap, mean: np.ndarray, t: int, h: int, rng: np.rand
         cand = np.clip(cand, -1.0, 1.0)
         sim.restore(snap)
         cost = np.zeros(cfg.samples)
+        prev = np.repeat(last[None], cfg.samples, 0)
         for j in range(h):
-            cost += model.step_cost(cand[:, j], t + 1 + j)
+            cost += model.step_cost(cand[:, j], t + 1 + j, prev)
+            prev = cand[:, j]
         elite = np.argsort(cost, kind="stable")[:cfg.elites]
         best = min(best, float(cost[elite[0]]))
         mean[:h] = cand[elite].mean(axis=0)
@@ -207,12 +219,13 @@ def plan_residual(sim: BatchSim, ref: Reference, env_cfg: EnvConfig, cfg: Planne
     while t < T - 1:
         h = min(cfg.horizon, T - 1 - t)
         snap = sim.snapshot(0)
-        mean, best = _improve(model, snap, mean, t, h, rng)
+        mean, best = _improve(model, snap, mean, t, h, rng, actions[t])
         curve.append(best)
         c = min(cfg.commit, h)
         sim.restore(snap)
         for j in range(c):
-            model.step_cost(np.repeat(mean[j][None], sim.n, 0), t + 1 + j)
+            model.step_cost(np.repeat(mean[j][None], sim.n, 0), t + 1 + j,
+                            np.repeat((mean[j - 1] if j else actions[t])[None], sim.n, 0))
         actions[t + 1:t + 1 + c] = mean[:c]
         mean = np.concatenate([mean[c:], np.zeros((c, A))])
         t += c
@@ -255,7 +268,7 @@ def plan_with_feedback(sim: BatchSim, world: BatchSim, ref: Reference, env_cfg: 
             if t:
                 mean = np.concatenate([mean[cfg.commit:], np.zeros((cfg.commit, A))])
             h = min(cfg.horizon, T - 1 - t)
-            mean, best = _improve(model, world.snapshot(0), mean, t, h, rng)
+            mean, best = _improve(model, world.snapshot(0), mean, t, h, rng, actions[t])
             curve.append(best)
             if progress is not None:
                 progress(t, T - 1)
@@ -335,7 +348,7 @@ def executed_cost(ex: Executed, ref: Reference, actions: np.ndarray, cfg: Planne
     residual sequence `actions` (T, 6 + nu); `weight`: the object's weight (N) `w_grip` divides by."""
     bad = ~np.isfinite(ex.obj_transl).all(axis=1)
     return float(sum(frame_cost(ex.obj_rot[[k]], ex.obj_transl[[k]], ref, k, actions[[k]], bad[[k]], cfg,
-                                ex.tip_force[[k]], weight)[0]
+                                ex.tip_force[[k]], weight, actions[[k - 1]])[0]
                      for k in range(1, ex.n_frames)))
 
 
