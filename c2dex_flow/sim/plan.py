@@ -146,7 +146,7 @@ class _Model:
 
 def frame_cost(rot: np.ndarray, transl: np.ndarray, ref: Reference, k: int, actions: np.ndarray,
                diverged: np.ndarray, cfg: PlannerConfig, tip_force: np.ndarray | None = None,
-               weight: float = 1.0, prev: np.ndarray | None = None) -> np.ndarray:
+               weight: float | None = None, prev: np.ndarray | None = None) -> np.ndarray:
     """(n,) the planner's cost of objects at (n, 3, 3), (n, 3) in frame k of `ref`, reached with
     `actions` (n, A) and fingertip normal forces `tip_force` (n, 5) N (needed with `cfg.w_grip`;
     `weight`: the object's, N) from the actions `prev` (n, A) of frame k − 1 (needed with
@@ -155,8 +155,8 @@ def frame_cost(rot: np.ndarray, transl: np.ndarray, ref: Reference, k: int, acti
     theta = _angle(rot, np.repeat(ref.obj_rot[k][None], len(rot), 0))
     cost = cfg.w_pos * d + cfg.w_rot * theta + cfg.w_action * np.mean(np.clip(actions, -1, 1) ** 2, axis=1)
     if cfg.w_grip and ref.contact_active[k].any():
-        if tip_force is None:
-            raise ValueError("sim.cem: w_grip needs the fingertip forces")
+        if tip_force is None or weight is None:
+            raise ValueError("sim.cem: w_grip needs the fingertip forces and the object's weight")
         squeeze = (np.nan_to_num(tip_force) * ref.contact_active[k]).sum(axis=1) / weight
         cost = cost + cfg.w_grip * np.exp(-squeeze)
     if cfg.w_smooth:
@@ -343,7 +343,7 @@ def _sequence_cost(model: _Model, env_cfg: EnvConfig, actions: np.ndarray
 
 
 def executed_cost(ex: Executed, ref: Reference, actions: np.ndarray, cfg: PlannerConfig,
-                  weight: float = 1.0) -> float:
+                  weight: float) -> float:
     """The planner's cost (`frame_cost`, summed over frames 1…T−1) of an execution driven by the
     residual sequence `actions` (T, 6 + nu); `weight`: the object's weight (N) `w_grip` divides by."""
     bad = ~np.isfinite(ex.obj_transl).all(axis=1)
