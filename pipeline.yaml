@@ -100,8 +100,9 @@ params:
           knots: 3, w_pos: 100.0, w_rot: 3.0, w_action: 2.0, w_grip: 0.0, w_smooth: 0.0,
           diverged_cost: 1000.0, threads: 2,
           feedback: true, seed: 0,
-          budget: 300000, early_stop: true}         # c2dex_flow/sim/plan.py PlannerConfig; budget: copy-frames
-                                                    # per sequence, passes until the execution tracks
+          budget: 300000, early_stop: true,         # c2dex_flow/sim/plan.py PlannerConfig; budget: copy-frames
+          commit_best: false}                       # per sequence, passes until the execution tracks; commit_best:
+                                                    # each plan commits its best sample, not the elites' mean
     env: {num_envs: 16, threads: 2, pos_scale: 0.02, rot_scale: 0.2, finger_scale: 0.15,
           rsi_fraction: 0.9, term_pos: 0.06, term_rot: 1.0, min_steps: 8, max_episode_length: 400,
           seed: 0}                                     # c2dex_flow/sim/rl_env.py EnvConfig
@@ -210,6 +211,8 @@ variants:
   cem_grip: {sim.cem.w_grip: 5.0}
   # the planner charged for the residual's change between frames (sim/plan.py w_smooth; docs/tuning.md)
   cem_smooth: {sim.cem.w_smooth: 10.0}
+  # each plan commits the best sample it costed, not the elites' mean (sim/plan.py commit_best)
+  cem_best: {sim.cem.commit_best: true}
   # the HOI solve's weights before the depth anchor (until 2026-12-24): isotropic anchor, robust pull
   paper_solve: {hoi.reg_transl_depth: 1.0, hoi.w_contact: 8.0, hoi.reg_pose: 15.0, hoi.contact_scale: 2.0}
 

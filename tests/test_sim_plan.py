@@ -229,3 +229,39 @@ def test_the_smoothness_term_costs_the_change_of_the_action_and_makes_the_plan_s
     jerk = {w: np.mean(np.diff(_plan(scene, replace(CFG, w_smooth=w)).actions[1:], axis=0) ** 2)
             for w in (0.0, 200.0)}
     assert jerk[200.0] < 0.7 * jerk[0.0], jerk      # measured 0.026 against 0.043
+
+
+def test_commit_best_commits_the_best_sample_it_costed(scene):
+    """With `commit_best` a plan's committed mean is the cheapest sample of its iterations: its
+    cost, re-run from the same state, is the reported best (the elites' mean is no sample: its
+    cost is another, here lower on the first plan). Over six seeds the plans that commit the best
+    sample cost less in total."""
+    from dataclasses import replace
+
+    from c2dex_flow.sim.plan import _improve, _Model
+
+    model, index, ref = scene
+    sim = BatchSim(model, index, FPS, n=CFG.samples, threads=CFG.threads)
+    try:
+        A = 6 + model.nu
+        h = CFG.horizon
+        per_frame = {}
+        for best in (False, True):
+            cfg = replace(CFG, commit_best=best)
+            m = _Model(sim, ref, ENV, cfg)
+            sim.reset(range(sim.n), ref, [0] * sim.n)
+            snap = sim.snapshot(0)
+            mean, reported = _improve(m, snap, np.zeros((h, A)), 0, h, np.random.default_rng(3), np.zeros(A))
+            sim.restore(snap)
+            cost, prev = np.zeros(sim.n), np.zeros((sim.n, A))
+            for j in range(h):
+                cost += m.step_cost(np.repeat(mean[j][None], sim.n, 0), 1 + j, prev)
+                prev = np.repeat(mean[j][None], sim.n, 0)
+            per_frame[best] = (cost[0] / h, reported)
+    finally:
+        sim.close()
+    assert per_frame[True][0] == pytest.approx(per_frame[True][1], rel=1e-9)
+    assert per_frame[False][0] != pytest.approx(per_frame[False][1], rel=1e-3)   # 0.69 against 0.84
+    totals = {best: sum(_plan(scene, replace(CFG, seed=s, commit_best=best)).cost for s in range(3, 9))
+              for best in (False, True)}
+    assert totals[True] < 0.9 * totals[False], totals    # measured 227 against 293

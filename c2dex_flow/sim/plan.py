@@ -74,6 +74,8 @@ class PlannerConfig:
     seed: int = 0
     budget: int = 300_000       # copy-frames a sequence may use: passes (seed, seed + 1, …) until one tracks
     early_stop: bool = True     # stop once an execution tracks the followed trajectory (`tracks`)
+    commit_best: bool = False   # each plan commits the best sample it costed (iCEM's choice), not
+                                # the last elites' mean (which no sample was, and may cost more)
 
     def __post_init__(self) -> None:
         problems = []
@@ -170,12 +172,14 @@ def frame_cost(rot: np.ndarray, transl: np.ndarray, ref: Reference, k: int, acti
 def _improve(model: _Model, snap, mean: np.ndarray, t: int, h: int, rng: np.random.Generator,
              last: np.ndarray) -> tuple[np.ndarray, float]:
     """CEM on the first `h` frames of `mean` (horizon, A) from the state `snap` at frame t,
-    where the action `last` (A,) was executed: (the new mean, the best sample's cost per frame)."""
+    where the action `last` (A,) was executed: (the new mean, the best sample's cost per frame).
+    With `commit_best` the new mean's first `h` frames are the best sample over all iterations
+    (the plan then commits actions it has costed), else the last elites' mean."""
     cfg, sim = model.cfg, model.sim
     A = mean.shape[1]
     mean = mean.copy()
     std = np.full((h, A), cfg.std)
-    best = np.inf
+    best, best_sample = np.inf, mean[:h].copy()
     for _ in range(cfg.iterations):
         cand = mean[:h][None] + std[None] * _smooth_noise(rng, cfg.samples, h, A, cfg.knots)
         cand[0] = mean[:h]
@@ -187,9 +191,12 @@ def _improve(model: _Model, snap, mean: np.ndarray, t: int, h: int, rng: np.rand
             cost += model.step_cost(cand[:, j], t + 1 + j, prev)
             prev = cand[:, j]
         elite = np.argsort(cost, kind="stable")[:cfg.elites]
-        best = min(best, float(cost[elite[0]]))
+        if cost[elite[0]] < best:
+            best, best_sample = float(cost[elite[0]]), cand[elite[0]].copy()
         mean[:h] = cand[elite].mean(axis=0)
         std = np.maximum(cand[elite].std(axis=0), cfg.min_std)
+    if cfg.commit_best:
+        mean[:h] = best_sample
     return mean, best / h
 
 
