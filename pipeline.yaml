@@ -97,7 +97,7 @@ params:
                            # | warp (MuJoCo Warp, CUDA where present; pip install '.[warp]'; sim/warp_stepper.py)
     refine: cem            # rl_refine's refiner: cem (receding-horizon CEM, sim/plan.py; dev: docs/tuning.md) | ppo
     cem: {samples: 32, horizon: 20, commit: 4, iterations: 4, elites: 6, std: 0.3, min_std: 0.05,
-          knots: 3, w_pos: 100.0, w_rot: 3.0, w_action: 2.0, w_grip: 0.0, w_smooth: 0.0,
+          knots: 3, w_pos: 100.0, w_rot: 3.0, w_action: 2.0, w_grip: 0.0, w_smooth: 10.0,
           diverged_cost: 1000.0, threads: 2,
           feedback: true, seed: 0,
           budget: 300000, early_stop: true,         # c2dex_flow/sim/plan.py PlannerConfig; budget: copy-frames
@@ -209,8 +209,9 @@ variants:
   fuse_ray: {hoi.refine_object: true, hoi.object_freedom: depth, hoi.reg_object_transl_depth: 0.01}
   # the planner rewarded for fingertip force where the reference holds (sim/plan.py w_grip; docs/tuning.md)
   cem_grip: {sim.cem.w_grip: 5.0}
-  # the planner charged for the residual's change between frames (sim/plan.py w_smooth; docs/tuning.md)
-  cem_smooth: {sim.cem.w_smooth: 10.0}
+  # the planner without the charge for the residual's change between frames (sim/plan.py w_smooth;
+  # the default until 2026-12-25, when dev and accept14 chose w_smooth 10, then the variant cem_smooth; docs/tuning.md)
+  cem_plain: {sim.cem.w_smooth: 0.0}
   # each plan commits the best sample it costed, not the elites' mean (sim/plan.py commit_best)
   cem_best: {sim.cem.commit_best: true}
   # the HOI solve's weights before the depth anchor (until 2026-12-24): isotropic anchor, robust pull

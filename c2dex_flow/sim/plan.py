@@ -67,7 +67,8 @@ class PlannerConfig:
     w_action: float = 2.0       # per unit mean squared action (0.05 let the residual wander before contact,
                                 # where every sample costs the same)
     w_grip: float = 0.0         # per frame held in the reference without fingertip force (0: off)
-    w_smooth: float = 0.0       # per unit mean squared change of the action between frames (0: off)
+    w_smooth: float = 0.0       # per unit mean squared change of the action between frames (0: off;
+                                # pipeline.yaml turns it on, 10: docs/tuning.md)
     diverged_cost: float = 1e3  # per frame left after a copy diverged
     threads: int = 2
     feedback: bool = True       # re-plan from the executed state (plan_with_feedback), else open loop
