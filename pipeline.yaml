@@ -22,7 +22,7 @@ datasets:
   synth4_accept: {adapter: synthetic, root: data/accept4_1}   # docs/tuning.md: synthhoi-v4 (seed 4222), issue 20's acceptance on v4
   synth3_accept12: {adapter: synthetic, root: data/accept12}  # docs/tuning.md: synthhoi-v3 (seed 1212, 20 seqs), generated before the depth anchor was chosen on dev, run after
   synth3_accept13: {adapter: synthetic, root: data/accept13}  # docs/tuning.md: synthhoi-v3 (seed 1313, 20 seqs), generated before the ray-only object fusion was judged on dev
-  synth3_accept14: {adapter: synthetic, root: data/accept14}  # docs/tuning.md: synthhoi-v3 (seed 1414, 20 seqs), generated before the release-clearance edge rule and the smoothness term were judged on it
+  synth3_accept14: {adapter: synthetic, root: data/accept14}  # docs/tuning.md: synthhoi-v3 (seed 1414, 20 seqs), generated before any run on it; the smoothness term's fresh split (seen)
   synth4_accept2: {adapter: synthetic, root: data/accept4_2}  # docs/tuning.md: synthhoi-v4 (seed 4333), generated after the approach clearance was fixed on dev
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
