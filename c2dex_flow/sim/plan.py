@@ -22,8 +22,9 @@ plan, from the committed state at frame t:
   the action from the previous frame's (a jerk of the wrist or the fingers); a diverged copy
   costs `diverged_cost` per remaining frame;
 - the `elites` cheapest give the next mean and standard deviation (`iterations` times);
-- the mean's first `commit` frames are executed in every copy and become the next committed
-  state; the rest of the mean, shifted, warm-starts the next plan.
+- the mean's first `commit` frames (with `commit_best`: the cheapest sample's, over all the
+  iterations) are executed in every copy and become the next committed state; the rest,
+  shifted, warm-starts the next plan.
 
 The result is an open-loop residual sequence (T, 6 + nu): the execution replays it
 (`execute`) from frame 0 like `replay`, so it is judged exactly like replay and PPO. With
@@ -76,7 +77,7 @@ class PlannerConfig:
     budget: int = 300_000       # copy-frames a sequence may use: passes (seed, seed + 1, …) until one tracks
     early_stop: bool = True     # stop once an execution tracks the followed trajectory (`tracks`)
     commit_best: bool = False   # each plan commits the best sample it costed (iCEM's choice), not
-                                # the last elites' mean (which no sample was, and may cost more)
+                                # the last elites' mean (no sample: its cost is unknown, higher or lower)
 
     def __post_init__(self) -> None:
         problems = []
