@@ -72,6 +72,7 @@ params:
     eps_trans: 0.004       # m: frame-to-frame change of the wrist position in the object frame
     eps_rot: 0.06          # rad: frame-to-frame change of the hand orientation in the object frame
     smooth: 3.0            # frames: Gaussian σ before the test (0 = the paper's literal test)
+    eps_depth: null        # m: with a value, the wrist's step is split along the camera ray: across it < eps_trans, along it < this (null: the paper's isotropic test; contacts/segments.py)
   eval:
     sd_frames: 8           # held frames simulated per trajectory for simulation displacement
     cd_frames: 10          # frames of the object Chamfer distance / F@5
@@ -201,6 +202,9 @@ variants:
   palm: {retarget.solve.lambda_palm: 200000.0, retarget.solve.palm_surface: true}
   # --- issue 23: the object's pose shares the HOI solve's correction (hoi/solve.py) ---
   refine_obj: {hoi.refine_object: true}
+  # issue 23: the segment test's translation split along the camera ray, the along-ray part
+  # (both estimates' least observed direction) allowed 3 × ε_trans (contacts/segments.py)
+  seg_ray: {segments.eps_depth: 0.012}
   # issue 23 (docs/tuning.md "The depth anchor"): the object's pose shares the correction with
   # its along-ray anchor as weak as the hand's, so that the two meet in depth (not adopted: CD worse)
   fuse_depth: {hoi.refine_object: true, hoi.reg_object_transl_depth: 0.01}
@@ -486,7 +490,8 @@ checks:
   contacts: {hit: {choices: [first, nearest]}, max_distance: {above: 0}, dbscan_eps: {above: 0},
              min_samples: {min: 1}, min_support: {min: 0, max: 1}}
   eval: {sd_frames: {min: 1}, cd_frames: {min: 1}}
-  segments: {eps_theta: {above: 0}, eps_trans: {above: 0}, eps_rot: {above: 0}, smooth: {min: 0}}
+  segments: {eps_theta: {above: 0}, eps_trans: {above: 0}, eps_rot: {above: 0}, smooth: {min: 0},
+             eps_depth: {above: 0, nullable: true}}
   hoi: {iterations: {min: 0}, lr: {above: 0}, near_band: {above: 0}, refresh_every: {min: 1}, log_every: {min: 1},
         contact_scale: {min: 0}, reg_transl_depth: {above: 0},
         reg_object_transl_depth: {above: 0}, object_freedom: {choices: [pose, depth]}}

@@ -7,7 +7,7 @@ from c2dex_tasks.objects import note_repair, read_parts
 from c2dex_tasks.provenance import generator
 
 from c2dex_flow.contacts.observe import ContactObservations, observe_contacts
-from c2dex_flow.contacts.segments import stable_segments, wrist_in_object
+from c2dex_flow.contacts.segments import rays_in_object, stable_segments, wrist_in_object
 from c2dex_flow.contacts.stable import frame_targets, framewise_targets, stable_contacts
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.geometry.camera import camera_centres
@@ -59,10 +59,11 @@ def gt_segments(ctx):
 def _segments_of(ctx, track_input: str) -> dict:
     track = read_hoi(ctx.input(track_input))
     wrist = trajectory_keypoints(_hand_model(ctx, track), track.hand)[:, 0]
+    rays = rays_in_object(wrist, camera_centres(track.camera.world_to_cam, len(wrist)), track.object.poses)
     segs = stable_segments(track.hand.pose, wrist_in_object(track.hand.rot, wrist, track.object.poses),
                            ctx.params["segments.eps_theta"], ctx.params["segments.eps_trans"],
                            ctx.params["segments.eps_rot"], smooth=ctx.params["segments.smooth"],
-                           valid=track.hand.valid)
+                           valid=track.hand.valid, eps_depth=ctx.params["segments.eps_depth"], rays=rays)
     starts = np.array([a for a, _ in segs], np.int64)
     ends = np.array([b for _, b in segs], np.int64)
     ctx.out.info["segments"] = len(segs)
@@ -221,7 +222,8 @@ def _chain_config(ctx) -> ChainConfig:
                        hit=ctx.params["contacts.hit"], dbscan_eps=ctx.params["contacts.dbscan_eps"],
                        min_samples=ctx.params["contacts.min_samples"],
                        min_support=ctx.params["contacts.min_support"], eps_theta=seg["eps_theta"],
-                       eps_trans=seg["eps_trans"], eps_rot=seg["eps_rot"], smooth=seg["smooth"])
+                       eps_trans=seg["eps_trans"], eps_rot=seg["eps_rot"], smooth=seg["smooth"],
+                       eps_depth=seg["eps_depth"])
 
 
 def contact_cause_eval(ctx):

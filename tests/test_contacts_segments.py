@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from c2dex_flow.contacts import frame_steps, stable_segments, wrist_in_object
+from c2dex_flow.contacts.segments import rays_in_object
 
 
 def _still(T: int) -> tuple[np.ndarray, np.ndarray]:
@@ -87,3 +88,61 @@ def test_wrist_in_object_and_frame_steps():
     np.testing.assert_allclose(steps["rot"], 0.1, atol=1e-9)
     np.testing.assert_allclose(steps["trans"], 0.0, atol=1e-12)
     np.testing.assert_allclose(steps["theta"], 0.0)
+
+
+def _camera_rays(T: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A camera at the origin looking down +z at a wrist 0.5 m away; the object turned 90° about x,
+    so the ray is the object frame's +y. (wrist (T, 3), camera centres (T, 3), object poses (T, 4, 4))."""
+    wrist = np.tile([0.0, 0.0, 0.5], (T, 1))
+    obj = np.tile(np.eye(4), (T, 1, 1))
+    obj[:, :3, :3] = Rotation.from_rotvec([np.pi / 2, 0.0, 0.0]).as_matrix()
+    obj[:, :3, 3] = [0.0, 0.02, 0.5]
+    return wrist, np.zeros((T, 3)), obj
+
+
+def test_rays_in_object_turn_with_the_object():
+    wrist, centres, obj = _camera_rays(3)
+    np.testing.assert_allclose(rays_in_object(wrist, centres, obj), np.tile([0.0, 1.0, 0.0], (3, 1)),
+                               atol=1e-12)
+
+
+def test_the_depth_split_keeps_a_hold_whose_depth_drifts_and_still_splits_a_lateral_slide():
+    """A held hand whose depth relative to the object drifts 6 mm per frame along the camera ray
+    (two monocular depth errors drifting apart) is one segment under the split test and broken
+    into single frames by the paper's isotropic one; a 6 mm lateral step breaks both."""
+    T = 20
+    pose, H = _still(T)
+    wrist, centres, obj = _camera_rays(T)
+    rays = rays_in_object(wrist, centres, obj)
+    drift = H.copy()
+    drift[:, :3, 3] = np.arange(T)[:, None] * 0.006 * rays
+    paper = stable_segments(pose, drift, smooth=0)
+    assert len(paper) == T  # every frame its own segment
+    assert stable_segments(pose, drift, smooth=0, eps_depth=0.012, rays=rays) == [(0, T)]
+    assert len(stable_segments(pose, drift, smooth=0, eps_depth=0.005, rays=rays)) == T  # its bound holds
+    slide = H.copy()
+    slide[10:, :3, 3] += 0.006 * np.cross(rays[10:], [1.0, 0.0, 0.0])  # across the ray, frames 9 → 10
+    assert stable_segments(pose, slide, smooth=0, eps_depth=0.012, rays=rays) == [(0, 10), (10, T)]
+    steps = frame_steps(pose, drift, rays)
+    np.testing.assert_allclose(steps["depth"], 0.006, atol=1e-12)
+    np.testing.assert_allclose(steps["lateral"], 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.hypot(steps["depth"], steps["lateral"]), steps["trans"], atol=1e-12)
+
+
+def test_the_depth_split_refuses_bad_inputs():
+    pose, H = _still(6)
+    wrist, centres, obj = _camera_rays(6)
+    rays = rays_in_object(wrist, centres, obj)
+    with pytest.raises(ValueError, match="eps_depth needs rays"):
+        stable_segments(pose, H, eps_depth=0.01)
+    with pytest.raises(ValueError, match=r"rays needs shape \(6, 3\)"):
+        stable_segments(pose, H, eps_depth=0.01, rays=rays[:5])
+    for bad in (0.0, -0.01, float("nan")):
+        with pytest.raises(ValueError, match="eps_depth must be > 0"):
+            stable_segments(pose, H, eps_depth=bad, rays=rays)
+    rays[2] = np.nan
+    with pytest.raises(ValueError, match=r"rays contains NaN or inf at frame 2"):
+        stable_segments(pose, H, eps_depth=0.01, rays=rays)
+    valid = np.ones(6, bool)
+    valid[2] = False  # an invalid frame's ray is not read
+    assert stable_segments(pose, H, eps_depth=0.01, rays=rays, valid=valid) == [(0, 2), (3, 6)]

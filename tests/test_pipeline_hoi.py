@@ -8,6 +8,7 @@ import json
 import pytest
 from conftest import c2dex_project
 
+from c2dex_flow.flow.tables import read_table
 from c2dex_flow.synth.config import SynthConfig
 from c2dex_flow.synth.generate import generate_sequence
 
@@ -63,6 +64,22 @@ def test_hoi_metrics_and_figure_for_both_variants(project):
     again = project.c2dex("run", "hoi-metrics", "figures", "--variant", "full", "--variant", "wo_cc",
                           "--set", "hoi.iterations=60")
     assert " 0 computed" in again.stdout
+
+
+def test_the_depth_split_variant_coarsens_the_segments(project):
+    """`seg_ray` (segments.eps_depth): every pair of frames the paper's test links it links too, and
+    on this sequence, whose hand and object depth errors drift apart, it links more."""
+    project.c2dex("run", "segments", "--variant", "full", "--variant", "seg_ray", "-s", "seq_0000")
+    segs = {}
+    for variant in ("full", "seg_ray"):
+        [status] = [s for s in project.status("segments", "--variant", variant, "-s", "seq_0000")
+                    if s["task"] == "segments"]
+        key = status["key"]
+        rows = read_table(project.root / "cache/objects/segments" / key[:2] / key / "table.parquet")
+        segs[variant] = list(zip(rows["start"].tolist(), rows["end"].tolist(), strict=True))
+    assert len(segs["seg_ray"]) < len(segs["full"])
+    starts = {a for a, _ in segs["full"]}
+    assert all(a in starts for a, _ in segs["seg_ray"])  # a coarsening: its boundaries are the paper's
 
 
 def test_contact_causes_through_the_engine(project):

@@ -298,6 +298,18 @@ def test_item15_checks_section(toy):
         load_pipeline(toy.root / "pipeline.yaml")
 
 
+def test_item15_a_nullable_check_allows_null_and_still_checks_numbers():
+    from c2dex_flow.flow.params import parse_checks
+
+    params = {"seg": {"eps": None, "n": 3}}
+    eps, n = parse_checks("checks", {"seg": {"eps": {"above": 0, "nullable": True}, "n": {"min": 1}}}, params)
+    assert eps.problem(None) is None and eps.problem(0.01) is None
+    assert eps.problem(-1.0) == "must be > 0, got -1.0"
+    assert n.problem(None) == "must be a number, got null None"
+    with pytest.raises(PipelineError, match=r"checks.seg.eps.nullable: expected true or false, got 1"):
+        parse_checks("checks", {"seg": {"eps": {"above": 0, "nullable": 1}}}, params)
+
+
 def test_item15_every_refused_value_is_named_at_once(toy):
     checks = "checks: {load.repeat: {min: 1}, combine.offset: {above: 0}}\n"
     toy.edit("pipeline.yaml", "defaults:", checks + "defaults:")

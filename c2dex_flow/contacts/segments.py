@@ -13,6 +13,15 @@ back onto SO(3)), and the test runs on the smoothed signals. Per-frame perceptio
 (Dyn-HaMR-like articulation noise, a tracker's white pose noise) is as large as the motion
 of a closing hand from one frame to the next; smoothing separates the two. `smooth=0`
 is the paper's literal adjacent-frame test.
+
+**Our addition**: with `eps_depth` set, the wrist's translation step in the object frame is split
+along the camera ray (the unit ray from the camera centre to the wrist, in the object frame;
+`rays_in_object`): the part across the ray must stay below ε_trans and the part along it below
+ε_depth. A monocular hand's and object's depths are the least observed quantities of the pair
+(Dyn-HaMR's and the tracker's along-ray errors drift by centimetres while the lateral ones stay
+at millimetres), so the paper's isotropic test breaks held phases wherever the two depth errors
+drift apart, which is the very error the contact term is there to correct. `eps_depth=None` is
+the paper's test.
 """
 
 from __future__ import annotations
@@ -42,15 +51,35 @@ def wrist_in_object(hand_rot: np.ndarray, wrist_world: np.ndarray, object_poses:
     return np.linalg.inv(P) @ wrist
 
 
-def frame_steps(pose: np.ndarray, hand_to_object: np.ndarray) -> dict[str, np.ndarray]:
-    """(T−1,) changes between adjacent frames: articulation (rad), translation (m), rotation (rad)."""
+def rays_in_object(wrist_world: np.ndarray, camera_centres: np.ndarray,
+                   object_poses: np.ndarray) -> np.ndarray:
+    """(T, 3) unit rays from the camera centres (T, 3) to the wrist (T, 3), both in the world,
+    expressed in each frame's object frame (object → world poses (T, 4, 4))."""
+    ray = np.asarray(wrist_world, np.float64) - np.asarray(camera_centres, np.float64)
+    ray /= np.maximum(np.linalg.norm(ray, axis=1, keepdims=True), 1e-12)
+    return np.einsum("tji,tj->ti", np.asarray(object_poses, np.float64)[:, :3, :3], ray)
+
+
+def frame_steps(pose: np.ndarray, hand_to_object: np.ndarray,
+                rays: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """(T−1,) changes between adjacent frames: articulation (rad), translation (m), rotation (rad);
+    with `rays` (T, 3) unit camera rays in the object frame, also the translation's parts along
+    the mean ray of the two frames (`depth`) and across it (`lateral`), in m."""
     theta = np.asarray(pose, np.float64).reshape(len(pose), -1)
     H = np.asarray(hand_to_object, np.float64)
     rel = np.einsum("tji,tjk->tik", H[:-1, :3, :3], H[1:, :3, :3])  # R_t^T R_{t+1}
     cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1) / 2, -1.0, 1.0)
-    return {"theta": np.linalg.norm(np.diff(theta, axis=0), axis=1),
-            "trans": np.linalg.norm(np.diff(H[:, :3, 3], axis=0), axis=1),
-            "rot": np.arccos(cos)}
+    step = np.diff(H[:, :3, 3], axis=0)
+    out = {"theta": np.linalg.norm(np.diff(theta, axis=0), axis=1), "trans": np.linalg.norm(step, axis=1),
+           "rot": np.arccos(cos)}
+    if rays is not None:
+        u = np.asarray(rays, np.float64)
+        u = u[:-1] + u[1:]
+        u /= np.maximum(np.linalg.norm(u, axis=1, keepdims=True), 1e-12)
+        along = np.einsum("ti,ti->t", step, u)
+        out["depth"] = np.abs(along)
+        out["lateral"] = np.linalg.norm(step - along[:, None] * u, axis=1)
+    return out
 
 
 def smooth_signals(theta: np.ndarray, H: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -81,13 +110,18 @@ def stable_segments(
     *,
     smooth: float = SMOOTH,
     valid: np.ndarray | None = None,
+    eps_depth: float | None = None,
+    rays: np.ndarray | None = None,
 ) -> list[tuple[int, int]]:
     """Maximal [start, end) runs of frames whose neighbours differ by less than the thresholds.
 
     pose: (T, 15, 3) or (T, 45) finger axis-angles; hand_to_object: (T, 4, 4) wrist pose in the
     object frame (`wrist_in_object`). smooth: Gaussian σ in frames (module docstring).
     valid: (T,) frames to use; an invalid frame belongs to no segment and splits the run it
-    falls in (it may hold NaN; each valid run is smoothed on its own). Segments are in frame order.
+    falls in (it may hold NaN; each valid run is smoothed on its own). eps_depth (m per frame)
+    with rays (T, 3), the unit camera rays in the object frame (`rays_in_object`): the
+    translation test split along the ray (module docstring); None: the paper's test.
+    Segments are in frame order.
     """
     theta = np.asarray(pose, np.float64)
     H = np.asarray(hand_to_object, np.float64)
@@ -101,15 +135,28 @@ def stable_segments(
         raise ValueError(f"valid needs shape ({T},), got {ok.shape}")
     check_finite("pose", theta, ok)
     check_finite("hand_to_object", H, ok)
+    if eps_depth is not None:
+        if not eps_depth > 0:  # NaN too
+            raise ValueError(f"eps_depth must be > 0 m per frame (None: the paper's test), got {eps_depth}")
+        if rays is None:
+            raise ValueError("eps_depth needs rays: (T, 3) camera rays in the object frame (rays_in_object)")
+        rays = np.asarray(rays, np.float64)
+        if rays.shape != (T, 3):
+            raise ValueError(f"rays needs shape ({T}, 3), got {rays.shape}")
+        check_finite("rays", rays, ok)
+        rays = np.where(ok[:, None], rays, 1.0)  # invalid frames: placeholders, never linked
     if T == 0:
         return []
     theta = np.where(ok[:, None], theta.reshape(T, 45), 0.0)  # invalid frames: placeholders, never linked
     H = np.where(ok[:, None, None], H, np.eye(4))
     for a, b in _runs(ok):
         theta[a:b], H[a:b] = smooth_signals(theta[a:b], H[a:b], smooth)
-    steps = frame_steps(theta, H)
-    linked = ((steps["theta"] < eps_theta) & (steps["trans"] < eps_trans) & (steps["rot"] < eps_rot)
-              & ok[:-1] & ok[1:])
+    steps = frame_steps(theta, H, None if eps_depth is None else rays)
+    if eps_depth is None:
+        still = steps["trans"] < eps_trans
+    else:
+        still = (steps["lateral"] < eps_trans) & (steps["depth"] < eps_depth)
+    linked = ((steps["theta"] < eps_theta) & still & (steps["rot"] < eps_rot) & ok[:-1] & ok[1:])
     starts = np.flatnonzero(ok & ~np.concatenate([[False], linked]))  # valid frames not linked backwards
     breaks = np.append(np.flatnonzero(~linked) + 1, T)  # t where frames t−1 and t are not linked
     ends = breaks[np.searchsorted(breaks, starts, side="right")]

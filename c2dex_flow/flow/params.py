@@ -143,12 +143,13 @@ def overlay(defaults: Mapping[str, Any], overrides: Mapping[str, Any], where: st
 
 # ---------------------------------------------------------------- value checks (pipeline.yaml `checks:`)
 
-CHECK_FIELDS = ("min", "max", "above", "below", "choices")
+CHECK_FIELDS = ("min", "max", "above", "below", "choices", "nullable")
 
 
 @dataclass(frozen=True)
 class Check:
-    """Allowed values of one parameter: bounds (inclusive min/max, exclusive above/below) or choices."""
+    """Allowed values of one parameter: bounds (inclusive min/max, exclusive above/below) or
+    choices; `nullable: true` also allows null (a setting that can be off)."""
 
     key: str
     min: float | None = None
@@ -156,9 +157,12 @@ class Check:
     above: float | None = None
     below: float | None = None
     choices: tuple[Any, ...] | None = None
+    nullable: bool = False
 
     def problem(self, value: Any) -> str | None:
         """Why `value` is not allowed, or None."""
+        if value is None and self.nullable:
+            return None
         if self.choices is not None:
             if value not in self.choices:
                 return f"must be one of {', '.join(map(str, self.choices))}, got {value!r}"
@@ -185,11 +189,14 @@ def parse_checks(where: str, raw: Mapping[str, Any], params: Mapping[str, Any]) 
             if name == "choices":
                 if not isinstance(bound, list) or not bound:
                     raise PipelineError(f"{where}.{key}.choices: expected a non-empty list")
+            elif name == "nullable":
+                if not isinstance(bound, bool):
+                    raise PipelineError(f"{where}.{key}.nullable: expected true or false, got {bound!r}")
             elif not isinstance(bound, int | float) or isinstance(bound, bool):
                 raise PipelineError(f"{where}.{key}.{name}: expected a number, got {bound!r}")
         choices = spec.get("choices")
         out.append(Check(key, spec.get("min"), spec.get("max"), spec.get("above"), spec.get("below"),
-                         None if choices is None else tuple(choices)))
+                         None if choices is None else tuple(choices), bool(spec.get("nullable", False))))
     return tuple(out)
 
 

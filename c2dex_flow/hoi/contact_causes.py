@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from c2dex_flow.contacts.observe import ContactObservations, observe_contacts
-from c2dex_flow.contacts.segments import stable_segments, wrist_in_object
+from c2dex_flow.contacts.segments import rays_in_object, stable_segments, wrist_in_object
 from c2dex_flow.contacts.stable import frame_targets, stable_contacts
 from c2dex_flow.geometry.camera import camera_centres
 from c2dex_flow.hand.trajectory import pose_hand
@@ -52,6 +52,7 @@ class ChainConfig:
     eps_trans: float = 0.004
     eps_rot: float = 0.06
     smooth: float = 3.0
+    eps_depth: float | None = None
 
 
 @dataclass
@@ -93,9 +94,12 @@ def observe(hand: PosedHand, mesh, object_poses: np.ndarray, track: HOITrack,
                             cfg.gamma_n, cfg.max_distance, hit=cfg.hit, valid=hand.valid)
 
 
-def segments_of(hand: PosedHand, object_poses: np.ndarray, cfg: ChainConfig) -> list[tuple[int, int]]:
+def segments_of(hand: PosedHand, object_poses: np.ndarray, centres: np.ndarray,
+                cfg: ChainConfig) -> list[tuple[int, int]]:
+    """The chain's segments; `centres` (T, 3): the camera centres, for the along-ray split."""
     return stable_segments(hand.pose, wrist_in_object(hand.rot, hand.wrist, object_poses), cfg.eps_theta,
-                           cfg.eps_trans, cfg.eps_rot, smooth=cfg.smooth, valid=hand.valid)
+                           cfg.eps_trans, cfg.eps_rot, smooth=cfg.smooth, valid=hand.valid,
+                           eps_depth=cfg.eps_depth, rays=rays_in_object(hand.wrist, centres, object_poses))
 
 
 def wrong_observation_bins(frame: np.ndarray, vertex: np.ndarray, truth: Truth) -> dict[str, float]:
@@ -150,17 +154,17 @@ def contact_causes(hand_model, estimate: HOITrack, ground_truth: HOITrack, truth
 
     obs_est = observe(est, est_mesh, est_poses, estimate, cfg)
     wrong = pair_mask(obs_est.frame, obs_est.vertex, truth.contact.shape) & ~truth.contact
-    segs_est = segments_of(est, est_poses, cfg)
-    segs_true = segments_of(true, true_poses, cfg)
+    segs_est = segments_of(est, est_poses, centres, cfg)
+    segs_true = segments_of(true, true_poses, centres, cfg)
     depth = depth_corrected(est, true, centres)
     runs = {
         "estimate": (obs_est, segs_est, est_poses),
-        "true_depth": (observe(depth, est_mesh, est_poses, estimate, cfg), segments_of(depth, est_poses, cfg),
-                       est_poses),
-        "true_object": (observe(est, true_mesh, true_poses, estimate, cfg), segments_of(est, true_poses, cfg),
-                        true_poses),
-        "true_hand": (observe(true, est_mesh, est_poses, estimate, cfg), segments_of(true, est_poses, cfg),
-                      est_poses),
+        "true_depth": (observe(depth, est_mesh, est_poses, estimate, cfg),
+                       segments_of(depth, est_poses, centres, cfg), est_poses),
+        "true_object": (observe(est, true_mesh, true_poses, estimate, cfg),
+                        segments_of(est, true_poses, centres, cfg), true_poses),
+        "true_hand": (observe(true, est_mesh, est_poses, estimate, cfg),
+                      segments_of(true, est_poses, centres, cfg), est_poses),
         "true_segments": (obs_est, segs_true, est_poses),
         "truth": (observe(true, true_mesh, true_poses, estimate, cfg), segs_true, true_poses),
     }
