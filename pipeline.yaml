@@ -23,6 +23,7 @@ datasets:
   synth3_accept12: {adapter: synthetic, root: data/accept12}  # docs/tuning.md: synthhoi-v3 (seed 1212, 20 seqs), generated before the depth anchor was chosen on dev, run after
   synth3_accept13: {adapter: synthetic, root: data/accept13}  # docs/tuning.md: synthhoi-v3 (seed 1313, 20 seqs), generated before the ray-only object fusion was judged on dev
   synth3_accept14: {adapter: synthetic, root: data/accept14}  # docs/tuning.md: synthhoi-v3 (seed 1414, 20 seqs), generated before any run on it; the smoothness term's fresh split (seen)
+  synth3_accept15: {adapter: synthetic, root: data/accept15}  # docs/tuning.md: synthhoi-v3 (seed 1515, 20 seqs), generated before any run on it, for the segment test along the camera ray (issue 23)
   synth4_accept2: {adapter: synthetic, root: data/accept4_2}  # docs/tuning.md: synthhoi-v4 (seed 4333), generated after the approach clearance was fixed on dev
   dexycb:                          # NVlabs DexYCB; needs MANO and your upstream runs for perception
     adapter: dexycb
@@ -72,7 +73,7 @@ params:
     eps_trans: 0.004       # m: frame-to-frame change of the wrist position in the object frame
     eps_rot: 0.06          # rad: frame-to-frame change of the hand orientation in the object frame
     smooth: 3.0            # frames: Gaussian σ before the test (0 = the paper's literal test)
-    eps_depth: null        # m: with a value, the wrist's step is split along the camera ray: across it < eps_trans, along it < this (null: the paper's isotropic test; contacts/segments.py)
+    eps_depth: 0.012       # m: the wrist's step split along the camera ray: across it < eps_trans, along it < this (null: the paper's isotropic test; contacts/segments.py; docs/tuning.md)
   eval:
     sd_frames: 8           # held frames simulated per trajectory for simulation displacement
     cd_frames: 10          # frames of the object Chamfer distance / F@5
@@ -202,9 +203,9 @@ variants:
   palm: {retarget.solve.lambda_palm: 200000.0, retarget.solve.palm_surface: true}
   # --- issue 23: the object's pose shares the HOI solve's correction (hoi/solve.py) ---
   refine_obj: {hoi.refine_object: true}
-  # issue 23: the segment test's translation split along the camera ray, the along-ray part
-  # (both estimates' least observed direction) allowed 3 × ε_trans (contacts/segments.py)
-  seg_ray: {segments.eps_depth: 0.012}
+  # issue 23: the paper's isotropic segment test (the default until 2026-12-25, when v3 dev chose
+  # the split along the camera ray, segments.eps_depth 0.012; docs/tuning.md)
+  paper_segments: {segments.eps_depth: null}
   # issue 23 (docs/tuning.md "The depth anchor"): the object's pose shares the correction with
   # its along-ray anchor as weak as the hand's, so that the two meet in depth (not adopted: CD worse)
   fuse_depth: {hoi.refine_object: true, hoi.reg_object_transl_depth: 0.01}

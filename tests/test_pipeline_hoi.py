@@ -66,20 +66,21 @@ def test_hoi_metrics_and_figure_for_both_variants(project):
     assert " 0 computed" in again.stdout
 
 
-def test_the_depth_split_variant_coarsens_the_segments(project):
-    """`seg_ray` (segments.eps_depth): every pair of frames the paper's test links it links too, and
-    on this sequence, whose hand and object depth errors drift apart, it links more."""
-    project.c2dex("run", "segments", "--variant", "full", "--variant", "seg_ray", "-s", "seq_0000")
+def test_the_depth_split_coarsens_the_papers_segments(project):
+    """The default segment test (split along the camera ray, segments.eps_depth) links every pair of
+    frames the paper's (`paper_segments`) links, and on this sequence, whose hand and object depth
+    errors drift apart, more."""
+    project.c2dex("run", "segments", "--variant", "full", "--variant", "paper_segments", "-s", "seq_0000")
     segs = {}
-    for variant in ("full", "seg_ray"):
+    for variant in ("full", "paper_segments"):
         [status] = [s for s in project.status("segments", "--variant", variant, "-s", "seq_0000")
                     if s["task"] == "segments"]
         key = status["key"]
         rows = read_table(project.root / "cache/objects/segments" / key[:2] / key / "table.parquet")
         segs[variant] = list(zip(rows["start"].tolist(), rows["end"].tolist(), strict=True))
-    assert len(segs["seg_ray"]) < len(segs["full"])
-    starts = {a for a, _ in segs["full"]}
-    assert all(a in starts for a, _ in segs["seg_ray"])  # a coarsening: its boundaries are the paper's
+    assert len(segs["full"]) < len(segs["paper_segments"])
+    starts = {a for a, _ in segs["paper_segments"]}
+    assert all(a in starts for a, _ in segs["full"])  # a coarsening: its boundaries are the paper's
 
 
 def test_contact_causes_through_the_engine(project):
