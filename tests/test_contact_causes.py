@@ -15,6 +15,7 @@ from c2dex_flow.geometry.camera import camera_centres
 from c2dex_flow.hand import load_human_hand
 from c2dex_flow.hoi.contact_causes import (
     SWAPS,
+    ChainConfig,
     contact_causes,
     depth_corrected,
     posed,
@@ -56,7 +57,9 @@ def test_depth_correction_moves_the_wrist_along_its_ray_to_the_true_distance(seq
 
 def test_swaps_score_against_the_truth_and_the_truth_removes_wrong_observations(sequence):
     hand, estimate, track, truth = sequence
-    rows, bins = contact_causes(hand, estimate, track, truth)
+    # the paper's segment test: with the split one (the default) this sequence's estimated segments
+    # give the true hand's segment count and target recall, so the swap below would show nothing
+    rows, bins = contact_causes(hand, estimate, track, truth, ChainConfig(eps_depth=None))
     assert list(rows) == list(SWAPS)
     est = rows["estimate"]
     assert est["observations"] > 0 and bins["obs_wrong"] > 0 and est["wrong_removed"] == 0.0

@@ -52,7 +52,7 @@ class ChainConfig:
     eps_trans: float = 0.004
     eps_rot: float = 0.06
     smooth: float = 3.0
-    eps_depth: float | None = None
+    eps_depth: float | None = 0.012  # None: the paper's isotropic translation test
 
 
 @dataclass
