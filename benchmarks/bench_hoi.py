@@ -23,7 +23,7 @@ import yaml
 from report import write_result
 
 from c2dex_flow.contacts.observe import observe_contacts
-from c2dex_flow.contacts.segments import rays_in_object, stable_segments, wrist_in_object
+from c2dex_flow.contacts.segments import hand_segments
 from c2dex_flow.contacts.stable import frame_targets, stable_contacts
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.geometry.camera import camera_centres
@@ -67,10 +67,9 @@ def _sequence_with_targets(hand, seed: int, params: dict):
                            out.faces.numpy(), track.object.mesh, track.object.poses, track.camera,
                            c["gamma_n"], c["max_distance"], hit=c["hit"])
     wrist = trajectory_keypoints(hand, h)[:, 0]
-    rays = rays_in_object(wrist, camera_centres(track.camera.world_to_cam, len(wrist)), track.object.poses)
-    segs = stable_segments(h.pose, wrist_in_object(h.rot, wrist, track.object.poses), sg["eps_theta"],
-                           sg["eps_trans"], sg["eps_rot"], smooth=sg["smooth"], eps_depth=sg["eps_depth"],
-                           rays=rays)
+    centres = camera_centres(track.camera.world_to_cam, len(wrist))
+    segs = hand_segments(h.pose, h.rot, wrist, track.object.poses, centres, sg["eps_theta"], sg["eps_trans"],
+                         sg["eps_rot"], smooth=sg["smooth"], eps_depth=sg["eps_depth"])
     return track, frame_targets(stable_contacts(obs, segs, c["dbscan_eps"], c["min_samples"]), segs,
                                 track.object.poses)
 

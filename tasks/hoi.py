@@ -7,7 +7,7 @@ from c2dex_tasks.objects import note_repair, read_parts
 from c2dex_tasks.provenance import generator
 
 from c2dex_flow.contacts.observe import ContactObservations, observe_contacts
-from c2dex_flow.contacts.segments import rays_in_object, stable_segments, wrist_in_object
+from c2dex_flow.contacts.segments import hand_segments
 from c2dex_flow.contacts.stable import frame_targets, framewise_targets, stable_contacts
 from c2dex_flow.geometry import ObjectModel
 from c2dex_flow.geometry.camera import camera_centres
@@ -59,11 +59,11 @@ def gt_segments(ctx):
 def _segments_of(ctx, track_input: str) -> dict:
     track = read_hoi(ctx.input(track_input))
     wrist = trajectory_keypoints(_hand_model(ctx, track), track.hand)[:, 0]
-    rays = rays_in_object(wrist, camera_centres(track.camera.world_to_cam, len(wrist)), track.object.poses)
-    segs = stable_segments(track.hand.pose, wrist_in_object(track.hand.rot, wrist, track.object.poses),
-                           ctx.params["segments.eps_theta"], ctx.params["segments.eps_trans"],
-                           ctx.params["segments.eps_rot"], smooth=ctx.params["segments.smooth"],
-                           valid=track.hand.valid, eps_depth=ctx.params["segments.eps_depth"], rays=rays)
+    p = ctx.params
+    segs = hand_segments(track.hand.pose, track.hand.rot, wrist, track.object.poses,
+                         camera_centres(track.camera.world_to_cam, len(wrist)), p["segments.eps_theta"],
+                         p["segments.eps_trans"], p["segments.eps_rot"], smooth=p["segments.smooth"],
+                         valid=track.hand.valid, eps_depth=p["segments.eps_depth"])
     starts = np.array([a for a, _ in segs], np.int64)
     ends = np.array([b for _, b in segs], np.int64)
     ctx.out.info["segments"] = len(segs)

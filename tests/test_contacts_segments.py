@@ -6,8 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from c2dex_flow.contacts import frame_steps, stable_segments, wrist_in_object
-from c2dex_flow.contacts.segments import rays_in_object
+from c2dex_flow.contacts import frame_steps, hand_segments, rays_in_object, stable_segments, wrist_in_object
 
 
 def _still(T: int) -> tuple[np.ndarray, np.ndarray]:
@@ -146,3 +145,19 @@ def test_the_depth_split_refuses_bad_inputs():
     valid = np.ones(6, bool)
     valid[2] = False  # an invalid frame's ray is not read
     assert stable_segments(pose, H, eps_depth=0.01, rays=rays, valid=valid) == [(0, 2), (3, 6)]
+
+
+def test_hand_segments_builds_the_poses_and_rays_from_the_world_track():
+    """A still hand whose wrist drifts 6 mm per frame away from the camera while the object stays
+    (the two depths drifting apart): one segment with the split test, every frame its own with the
+    paper's; the same as `stable_segments` on the poses and rays built by hand."""
+    T = 12
+    pose, _ = _still(T)
+    wrist, centres, obj = _camera_rays(T)
+    wrist = wrist + np.arange(T)[:, None] * [0.0, 0.0, 0.006]
+    rot = np.tile(np.eye(3), (T, 1, 1))
+    assert hand_segments(pose, rot, wrist, obj, centres, smooth=0, eps_depth=0.012) == [(0, T)]
+    assert len(hand_segments(pose, rot, wrist, obj, centres, smooth=0)) == T
+    H, rays = wrist_in_object(rot, wrist, obj), rays_in_object(wrist, centres, obj)
+    assert (hand_segments(pose, rot, wrist, obj, centres, smooth=2.0, eps_depth=0.004)
+            == stable_segments(pose, H, smooth=2.0, eps_depth=0.004, rays=rays))

@@ -8,7 +8,14 @@ Exports are plain imports so that the engine's code fingerprints follow them.
 """
 
 from c2dex_flow.contacts.observe import ContactObservations, observe_contacts
-from c2dex_flow.contacts.segments import frame_steps, smooth_signals, stable_segments, wrist_in_object
+from c2dex_flow.contacts.segments import (
+    frame_steps,
+    hand_segments,
+    rays_in_object,
+    smooth_signals,
+    stable_segments,
+    wrist_in_object,
+)
 from c2dex_flow.contacts.stable import (
     StableContacts,
     dominant_medoid,
@@ -24,7 +31,9 @@ __all__ = [
     "frame_steps",
     "frame_targets",
     "framewise_targets",
+    "hand_segments",
     "observe_contacts",
+    "rays_in_object",
     "smooth_signals",
     "stable_contacts",
     "stable_segments",

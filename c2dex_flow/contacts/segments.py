@@ -161,3 +161,15 @@ def stable_segments(
     breaks = np.append(np.flatnonzero(~linked) + 1, T)  # t where frames t−1 and t are not linked
     ends = breaks[np.searchsorted(breaks, starts, side="right")]
     return [(int(s), int(e)) for s, e in zip(starts, ends, strict=True)]
+
+
+def hand_segments(pose: np.ndarray, hand_rot: np.ndarray, wrist_world: np.ndarray, object_poses: np.ndarray,
+                  camera_centres: np.ndarray, eps_theta: float = EPS_THETA, eps_trans: float = EPS_TRANS,
+                  eps_rot: float = EPS_ROT, *, smooth: float = SMOOTH, valid: np.ndarray | None = None,
+                  eps_depth: float | None = None) -> list[tuple[int, int]]:
+    """`stable_segments` of a hand track seen from a camera: the wrist → object poses and (with
+    eps_depth) the camera rays built here from the hand's global rotation (T, 3, 3), its wrist
+    (T, 3) in the world, the object → world poses (T, 4, 4) and the camera centres (T, 3)."""
+    rays = None if eps_depth is None else rays_in_object(wrist_world, camera_centres, object_poses)
+    return stable_segments(pose, wrist_in_object(hand_rot, wrist_world, object_poses), eps_theta, eps_trans,
+                           eps_rot, smooth=smooth, valid=valid, eps_depth=eps_depth, rays=rays)

@@ -25,7 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from c2dex_flow.contacts.observe import ContactObservations, observe_contacts
-from c2dex_flow.contacts.segments import rays_in_object, stable_segments, wrist_in_object
+from c2dex_flow.contacts.segments import hand_segments
 from c2dex_flow.contacts.stable import frame_targets, stable_contacts
 from c2dex_flow.geometry.camera import camera_centres
 from c2dex_flow.hand.trajectory import pose_hand
@@ -97,9 +97,8 @@ def observe(hand: PosedHand, mesh, object_poses: np.ndarray, track: HOITrack,
 def segments_of(hand: PosedHand, object_poses: np.ndarray, centres: np.ndarray,
                 cfg: ChainConfig) -> list[tuple[int, int]]:
     """The chain's segments; `centres` (T, 3): the camera centres, for the along-ray split."""
-    return stable_segments(hand.pose, wrist_in_object(hand.rot, hand.wrist, object_poses), cfg.eps_theta,
-                           cfg.eps_trans, cfg.eps_rot, smooth=cfg.smooth, valid=hand.valid,
-                           eps_depth=cfg.eps_depth, rays=rays_in_object(hand.wrist, centres, object_poses))
+    return hand_segments(hand.pose, hand.rot, hand.wrist, object_poses, centres, cfg.eps_theta, cfg.eps_trans,
+                         cfg.eps_rot, smooth=cfg.smooth, valid=hand.valid, eps_depth=cfg.eps_depth)
 
 
 def wrong_observation_bins(frame: np.ndarray, vertex: np.ndarray, truth: Truth) -> dict[str, float]:
