@@ -61,6 +61,8 @@ params:
     hit: nearest           # first | nearest: which of a ray's object hits is the contact (observe.py)
     gamma_n: 0.5           # normal consistency w = −n_h·n_o/(|n_h||n_o|) must exceed this
     max_distance: 0.05     # m: a ray hit farther than this from its hand vertex is no contact
+    depth_window: null     # m, our option: the gap measured from the frame's depth offset (hits within this window; null: off)
+    depth_quantile: 0.5    # the offset's quantile of the frame's gaps (observe.py depth_offsets)
     stabilize: true        # false: frame-wise targets (the paper's "w/o CC" ablation)
     fill_unstable: false   # true: frames no stable contact covers keep their observed targets (our option)
     dbscan_eps: 0.02       # m: DBSCAN neighbourhood in the canonical object frame
@@ -247,7 +249,8 @@ tasks:
   contact_obs:
     fn: tasks/hoi.py:contact_obs
     inputs: [perception]
-    params: [hand.mano_dir, contacts.hit, contacts.gamma_n, contacts.max_distance]
+    params: [hand.mano_dir, contacts.hit, contacts.gamma_n, contacts.max_distance, contacts.depth_window,
+             contacts.depth_quantile]
   segments:
     fn: tasks/hoi.py:segments
     inputs: [perception]
@@ -281,8 +284,8 @@ tasks:
   contact_cause_eval:      # issue 23: where wrong contact observations come from (docs/metrics.md)
     fn: tasks/hoi.py:contact_cause_eval
     inputs: [perception, ground_truth, truth]
-    params: [hand.mano_dir, contacts.hit, contacts.gamma_n, contacts.max_distance, contacts.dbscan_eps,
-             contacts.min_samples, contacts.min_support, segments]
+    params: [hand.mano_dir, contacts.hit, contacts.gamma_n, contacts.max_distance, contacts.depth_window,
+             contacts.depth_quantile, contacts.dbscan_eps, contacts.min_samples, contacts.min_support, segments]
   contact_causes:
     fn: tasks/hoi.py:contact_causes_table
     scope: report
@@ -330,7 +333,8 @@ tasks:
   gt_contact_obs:
     fn: tasks/hoi.py:gt_contact_obs
     inputs: [ground_truth]
-    params: [hand.mano_dir, contacts.hit, contacts.gamma_n, contacts.max_distance]
+    params: [hand.mano_dir, contacts.hit, contacts.gamma_n, contacts.max_distance, contacts.depth_window,
+             contacts.depth_quantile]
   gt_segments:
     fn: tasks/hoi.py:gt_segments
     inputs: [ground_truth]
@@ -489,7 +493,8 @@ targets:
 checks:
   frames: {image_format: {choices: [jpg, png]}, jpeg_quality: {min: 0, max: 100}}
   contacts: {hit: {choices: [first, nearest]}, max_distance: {above: 0}, dbscan_eps: {above: 0},
-             min_samples: {min: 1}, min_support: {min: 0, max: 1}}
+             min_samples: {min: 1}, min_support: {min: 0, max: 1}, depth_window: {above: 0, nullable: true},
+             depth_quantile: {min: 0, max: 1}}
   eval: {sd_frames: {min: 1}, cd_frames: {min: 1}}
   segments: {eps_theta: {above: 0}, eps_trans: {above: 0}, eps_rot: {above: 0}, smooth: {min: 0},
              eps_depth: {above: 0, nullable: true}}

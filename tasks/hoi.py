@@ -42,7 +42,9 @@ def _contact_obs(ctx, track_input: str) -> dict:
     obs = observe_contacts(out.vertices.numpy().astype(np.float64), out.normals.numpy().astype(np.float64),
                            out.faces.numpy(), track.object.mesh, track.object.poses, track.camera,
                            ctx.params["contacts.gamma_n"], ctx.params["contacts.max_distance"],
-                           hit=ctx.params["contacts.hit"], valid=track.hand.valid & track.object.valid)
+                           hit=ctx.params["contacts.hit"], depth_window=ctx.params["contacts.depth_window"],
+                           depth_quantile=ctx.params["contacts.depth_quantile"],
+                           valid=track.hand.valid & track.object.valid)
     ctx.out.info["observations"] = int(len(obs.frame))
     return {"table": obs.columns()}
 
@@ -219,6 +221,8 @@ def _chain_config(ctx) -> ChainConfig:
     seg = ctx.params["segments"]
     return ChainConfig(gamma_n=ctx.params["contacts.gamma_n"],
                        max_distance=ctx.params["contacts.max_distance"],
+                       depth_window=ctx.params["contacts.depth_window"],
+                       depth_quantile=ctx.params["contacts.depth_quantile"],
                        hit=ctx.params["contacts.hit"], dbscan_eps=ctx.params["contacts.dbscan_eps"],
                        min_samples=ctx.params["contacts.min_samples"],
                        min_support=ctx.params["contacts.min_support"], eps_theta=seg["eps_theta"],

@@ -219,3 +219,34 @@ def test_depth_offsets_recover_a_common_along_ray_offset():
     offsets = depth_offsets(frame[keep], gap[keep], 10, window=0.08)
     assert np.allclose(offsets, 0.03, atol=0.003)
     assert np.all(depth_offsets(frame, gap, 10, window=0.001) == 0.0)  # nothing inside: no offset
+
+
+def test_a_low_depth_quantile_finds_the_touching_vertices_of_a_hand_off_in_depth():
+    """A touching patch and two patches hovering 15 mm in front of the face, all moved 2 cm
+    towards the camera (a monocular depth error). A 1 cm gate from the vertex sees nothing; from
+    the frame's depth offset at a low quantile it sees the touching patch and no hovering one; at
+    the median (the hovering patches are the majority) the offset follows them instead."""
+    P = _pose()
+    touching = _slab(-HALF - 0.002, size=0.02)
+    hovering = [_slab(-HALF - 0.017, size=0.02).apply_translation([dx, 0.0, 0.0]) for dx in (-0.03, 0.03)]
+    hand = trimesh.util.concatenate([touching, *hovering])
+    n_touch = len(touching.vertices)
+    verts, normals, faces, poses, cam = _scene(hand, P)
+    eye = _world(P, np.array([[0.05, -0.45, 0.08]]))[0]
+    towards = (P[:3, 3] - eye) / np.linalg.norm(P[:3, 3] - eye)
+    verts = verts - 0.02 * towards
+    facing = np.flatnonzero(hand.vertex_normals[:, 1] > 0.5)  # the sides facing the cube's −y face
+    mesh = _cube()
+    plain = observe_contacts(verts, normals, faces, mesh, poses, cam, 0.5, 0.01, hit="nearest")
+    assert len(plain) == 0
+    low = observe_contacts(verts, normals, faces, mesh, poses, cam, 0.5, 0.01, hit="nearest",
+                           depth_window=0.06, depth_quantile=0.1)
+    assert len(low) > 20 and (low.vertex < n_touch).all()
+    assert np.isin(facing[facing < n_touch], low.vertex).mean() > 0.8
+    median = observe_contacts(verts, normals, faces, mesh, poses, cam, 0.5, 0.01, hit="nearest",
+                              depth_window=0.06, depth_quantile=0.5)
+    assert len(median) > 20 and (median.vertex >= n_touch).mean() > 0.8
+    for bad in ({"depth_window": 0.0}, {"depth_window": float("nan")},
+                {"depth_window": 0.06, "depth_quantile": 1.5}):
+        with pytest.raises(ValueError, match="depth_window must be|depth_quantile must lie"):
+            observe_contacts(verts, normals, faces, mesh, poses, cam, 0.5, 0.01, **bad)

@@ -12,7 +12,11 @@ room for a monocular hand's depth error: on the synthhoi-v2 dev set (docs/tuning
 median |gap| of truly touching vertices is 1–5 cm per sequence, and the pipeline uses 5 cm
 with the "nearest" hit (the function's default, 2 cm, is the synthhoi-v1-era value).
 `depth_window` optionally measures the gap from the hand's estimated depth offset instead
-(`depth_offsets`); it did not help on the dev set and is off in the pipeline.
+(`depth_offsets`): per frame, a quantile of the normal-consistent hits' gaps within the window.
+The median (`depth_quantile` 0.5) did not help on the dev set: most candidates float in front of
+the surface (positive gaps), so the median follows them. A low quantile follows the hand's
+closest approach, where its touching vertices are (docs/tuning.md, "The gate anchored at the
+closest approach").
 
 The rays are cast against the object mesh in its own frame (one BVH for the whole
 sequence, all frames in one call): ray origins and directions are moved into the object
@@ -168,19 +172,22 @@ def silhouette_candidates(V: np.ndarray, F: np.ndarray, object_mesh: trimesh.Tri
 
 
 def depth_offsets(frame: np.ndarray, gap: np.ndarray, n_frames: int, window: float,
-                  sigma: float = 3.0) -> np.ndarray:
-    """(n_frames,) the hand's along-ray depth offset per frame: the median signed gap (hit
-    distance − vertex distance from the camera) of the frame's hits within ±`window`, smoothed
-    over time (Gaussian, σ frames; frames without hits take the weighted neighbours' value, 0 if
-    none). A monocular hand's depth error is common to its vertices and slow; a true contact's
-    hit lies at that offset from its vertex, a spurious one anywhere."""
+                  sigma: float = 3.0, quantile: float = 0.5) -> np.ndarray:
+    """(n_frames,) the hand's along-ray depth offset per frame: the `quantile` of the signed gaps
+    (hit distance − vertex distance from the camera) of the frame's hits within ±`window`,
+    smoothed over time (Gaussian, σ frames; frames without hits take the weighted neighbours'
+    value, 0 if none). A monocular hand's depth error is common to its vertices and slow; a true
+    contact's hit lies at that offset from its vertex. Vertices hovering over the object lie in
+    front of its surface (larger gaps), so a low quantile finds the touching ones (module doc)."""
     from scipy.ndimage import gaussian_filter1d
 
+    if not 0.0 <= quantile <= 1.0:  # NaN too
+        raise ValueError(f"depth_quantile must lie in [0, 1], got {quantile}")
     inside = np.abs(gap) <= window
     med = np.zeros(n_frames)
     has = np.zeros(n_frames)
     for t in np.unique(frame[inside]):
-        med[t] = np.median(gap[inside & (frame == t)])
+        med[t] = np.quantile(gap[inside & (frame == t)], quantile)
         has[t] = 1.0
     if not has.any():
         return med
@@ -201,6 +208,7 @@ def observe_contacts(
     *,
     hit: str = "first",
     depth_window: float | None = None,
+    depth_quantile: float = 0.5,
     valid: np.ndarray | None = None,
     supersample: int = 4,
     candidates: tuple[np.ndarray, np.ndarray] | None = None,
@@ -215,7 +223,8 @@ def observe_contacts(
     the ray's hits, the one nearest the vertex: also sees contacts on the far side of the
     object). depth_window: when given, the distance test is taken relative to the hand's
     along-ray depth offset (`depth_offsets`, estimated from the normal-consistent hits whose
-    gap is within this window) instead of the vertex itself (module docstring, "our addition").
+    gap is within this window, at their `depth_quantile`) instead of the vertex itself, and hits
+    whose own gap lies outside the window are none (module docstring, "our addition").
     valid: (T,) frames to use (others yield nothing and may hold NaN).
     supersample: silhouette supersampling (see `silhouette`).
     candidates: (frame, vertex) from `silhouette_candidates` when already computed (they
@@ -223,6 +232,10 @@ def observe_contacts(
     """
     if hit not in HIT_MODES:
         raise ValueError(f"hit must be one of {HIT_MODES}, got {hit!r}")
+    if depth_window is not None and not depth_window > 0:  # NaN too
+        raise ValueError(f"depth_window must be > 0 m (None: the gap from the vertex), got {depth_window}")
+    if not 0.0 <= depth_quantile <= 1.0:
+        raise ValueError(f"depth_quantile must lie in [0, 1], got {depth_quantile}")
     V, N, F, P, E, ok = _check_inputs(hand_vertices, hand_normals, hand_faces, object_poses, camera, valid)
     if candidates is None:
         candidates = silhouette_candidates(V, F, object_mesh, P, E, camera, ok, supersample)
@@ -248,7 +261,9 @@ def observe_contacts(
         # hit and vertex lie on one camera ray: their distance is the signed along-ray gap
         gap = np.linalg.norm(point - origin[ray], axis=1) - np.linalg.norm(target[ray] - origin[ray], axis=1)
         if depth_window is not None:
-            gap = gap - depth_offsets(frame[ray][keep], gap[keep], len(V), depth_window)[frame[ray]]
+            keep &= np.abs(gap) <= depth_window
+            gap = gap - depth_offsets(frame[ray][keep], gap[keep], len(V), depth_window,
+                                      quantile=depth_quantile)[frame[ray]]
         keep &= np.abs(gap) <= max_distance
     ray, point, score = ray[keep], point[keep], score[keep]
     order = np.lexsort((vertex[ray], frame[ray]))  # by frame, then vertex

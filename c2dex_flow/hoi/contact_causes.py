@@ -44,6 +44,8 @@ class ChainConfig:
 
     gamma_n: float = 0.5
     max_distance: float | None = 0.05
+    depth_window: float | None = None   # None: the gap from the vertex itself (observe.py)
+    depth_quantile: float = 0.5
     hit: str = "nearest"
     dbscan_eps: float = 0.02
     min_samples: int = 5
@@ -91,7 +93,8 @@ def observe(hand: PosedHand, mesh, object_poses: np.ndarray, track: HOITrack,
             cfg: ChainConfig) -> ContactObservations:
     """The chain's first step, in the estimate's camera (`track.camera`)."""
     return observe_contacts(hand.vertices, hand.normals, hand.faces, mesh, object_poses, track.camera,
-                            cfg.gamma_n, cfg.max_distance, hit=cfg.hit, valid=hand.valid)
+                            cfg.gamma_n, cfg.max_distance, hit=cfg.hit, depth_window=cfg.depth_window,
+                            depth_quantile=cfg.depth_quantile, valid=hand.valid)
 
 
 def segments_of(hand: PosedHand, object_poses: np.ndarray, centres: np.ndarray,
