@@ -208,6 +208,9 @@ variants:
   # issue 23: the paper's isotropic segment test (the default until 2026-12-25, when v3 dev chose
   # the split along the camera ray, segments.eps_depth 0.012; docs/tuning.md)
   paper_segments: {segments.eps_depth: null}
+  # issue 23: the along-ray gate measured from the frame's closest approach (the 5 % quantile of its
+  # normal-consistent hits' gaps within 6 cm), 2 cm wide, instead of 5 cm from each vertex (observe.py)
+  anchored_gate: {contacts.depth_window: 0.06, contacts.depth_quantile: 0.05, contacts.max_distance: 0.02}
   # issue 23 (docs/tuning.md "The depth anchor"): the object's pose shares the correction with
   # its along-ray anchor as weak as the hand's, so that the two meet in depth (not adopted: CD worse)
   fuse_depth: {hoi.refine_object: true, hoi.reg_object_transl_depth: 0.01}

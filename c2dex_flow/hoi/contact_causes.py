@@ -127,11 +127,18 @@ def _bin_names() -> list[str]:
     return [*inner, f"wrong_over_{edges[-1]}mm"]
 
 
-def _row(obs: ContactObservations, segs, object_poses, truth: Truth, cfg: ChainConfig,
-         wrong_estimate: np.ndarray) -> dict[str, float]:
+def score_chain(obs: ContactObservations, segs, object_poses, truth: Truth,
+                cfg: ChainConfig) -> dict[str, float]:
+    """The rest of the chain (stable contacts → frame targets) on given observations and segments,
+    scored against the truth (`score_contacts`: observation and target precision/recall, error)."""
     st = stable_contacts(obs, segs, cfg.dbscan_eps, cfg.min_samples, cfg.min_support)
     frame, vertex, target = frame_targets(st, segs, object_poses)
-    row = score_contacts((frame, vertex, target), len(st), (obs.frame, obs.vertex), truth)
+    return score_contacts((frame, vertex, target), len(st), (obs.frame, obs.vertex), truth)
+
+
+def _row(obs: ContactObservations, segs, object_poses, truth: Truth, cfg: ChainConfig,
+         wrong_estimate: np.ndarray) -> dict[str, float]:
+    row = score_chain(obs, segs, object_poses, truth, cfg)
     observed = pair_mask(obs.frame, obs.vertex, truth.contact.shape)
     n = int(wrong_estimate.sum())
     row["wrong_removed"] = float((wrong_estimate & ~observed).sum() / n) if n else float("nan")
