@@ -5,10 +5,13 @@ the wrong ones, and an estimate that is the truth leaves nothing to remove."""
 from __future__ import annotations
 
 import copy
+import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
-from conftest import synth_folder
+from conftest import ROOT, synth_folder
 from test_adapter_video import load_adapter, source_view
 
 from c2dex_flow.geometry.camera import camera_centres
@@ -29,9 +32,13 @@ pytestmark = pytest.mark.slow   # a generated sequence and six contact chains: m
 
 
 @pytest.fixture(scope="module")
-def sequence(tmp_path_factory):
-    root = synth_folder(tmp_path_factory, "causes", SynthConfig(n=1, seed=5, min_frames=40, max_frames=40,
+def root(tmp_path_factory):
+    return synth_folder(tmp_path_factory, "causes", SynthConfig(n=1, seed=5, min_frames=40, max_frames=40,
                                                                 objects=("005_tomato_soup_can",)))
+
+
+@pytest.fixture(scope="module")
+def sequence(root):
     seq = list_sequences(root)[0]
     adapter = load_adapter("synthetic")
     gt = read_gt(SequencePaths(root / seq))
@@ -83,3 +90,27 @@ def test_an_estimate_that_is_the_truth_leaves_nothing_to_remove(sequence):
         assert rows[swap]["obs_precision"] == rows["estimate"]["obs_precision"], swap
         assert rows[swap]["target_precision"] == rows["estimate"]["target_precision"], swap
         assert np.isnan(rows[swap]["wrong_removed"]) or rows[swap]["wrong_removed"] == 0.0, swap
+
+
+def _tune(root, out, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, str(ROOT / "benchmarks" / "tune_contacts.py"), "--root", str(root),
+                           "--out", str(out), *args], cwd=ROOT, capture_output=True, text=True, timeout=900)
+
+
+def test_the_tuning_grid_runs_the_pipelines_chain_and_its_truth_fed_ceiling(root, tmp_path):
+    grid = json.dumps({"max_distance": [0.05, 0.02], "depth_window": [None, 0.06], "depth_quantile": [0.05]})
+    runs = {}
+    for name, extra in (("estimate", ()), ("truth", ("--truth",))):
+        done = _tune(root, tmp_path / f"{name}.json", "--grid", grid, *extra)
+        assert done.returncode == 0, done.stderr[-2000:]
+        runs[name] = json.loads((tmp_path / f"{name}.json").read_text())
+        assert runs[name]["n_seq"] == 1 and len(runs[name]["results"]) == 4
+        assert runs[name]["truth_fed"] == (name == "truth")
+        for r in runs[name]["results"]:
+            assert 0 <= r["target_precision"] <= 1 and r["n_stable_contacts"] > 0
+    default = {"max_distance": 0.05, "gamma_n": 0.5, "depth_window": None, "depth_quantile": 0.05}
+    pick = lambda run: next(r for r in run["results"] if r["setting"] == default)  # noqa: E731
+    assert pick(runs["truth"])["target_err_mm"] < pick(runs["estimate"])["target_err_mm"]
+    bad = _tune(root, tmp_path / "bad.json", "--grid", '{"max_distnce": [0.02]}')
+    assert bad.returncode == 2 and "not ChainConfig fields: max_distnce" in bad.stderr
+    assert not (tmp_path / "bad.json").exists()
