@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from c2dex_flow.contacts.observe import observe_contacts, silhouette_candidates
+from c2dex_flow.contacts.observe import silhouette_candidates
 from c2dex_flow.geometry.camera import camera_centres
 from c2dex_flow.hand import load_human_hand
-from c2dex_flow.hoi.contact_causes import ChainConfig, posed, score_chain, segments_of
+from c2dex_flow.hoi.contact_causes import ChainConfig, observe, posed, score_chain, segments_of
 from c2dex_flow.io.truth import Truth
 from c2dex_flow.synth.layout import SequencePaths, list_sequences, read_gt
 from c2dex_flow.synth.truth import ground_truth_in_camera
@@ -58,6 +58,8 @@ def main() -> None:
                         help='JSON lists of ChainConfig fields, e.g. \'{"hit": ["nearest"]}\'')
     parser.add_argument("--truth", action="store_true", help="feed the chain the true hand and object")
     args = parser.parse_args()
+    if not isinstance(args.grid, dict) or not all(isinstance(v, list) and v for v in args.grid.values()):
+        parser.error("--grid: a JSON object of non-empty lists, e.g. '{\"gamma_n\": [0.5, 0.7]}'")
     grid = {**GRID, **args.grid}
     unknown = sorted(set(grid) - {f.name for f in dataclasses.fields(ChainConfig)})
     if unknown:
@@ -83,11 +85,7 @@ def main() -> None:
             cfg = dataclasses.replace(ChainConfig(), **setting)
             key = tuple(getattr(cfg, f) for f in OBSERVATION_FIELDS)
             if key not in observed:  # the camera is the estimate's: the images' one
-                observed[key] = observe_contacts(src.vertices, src.normals, src.faces, mesh, poses,
-                                                 est.camera, cfg.gamma_n, cfg.max_distance, hit=cfg.hit,
-                                                 depth_window=cfg.depth_window,
-                                                 depth_quantile=cfg.depth_quantile, valid=src.valid,
-                                                 candidates=cands)
+                observed[key] = observe(src, mesh, poses, est, cfg, candidates=cands)
             row = score_chain(observed[key], segments_of(src, poses, centres, cfg), poses, truth, cfg)
             rows.setdefault(json.dumps(setting), []).append({"seq": seq, **row})
         logging.info("%s done", seq)

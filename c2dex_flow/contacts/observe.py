@@ -184,14 +184,14 @@ def depth_offsets(frame: np.ndarray, gap: np.ndarray, n_frames: int, window: flo
     if not 0.0 <= quantile <= 1.0:  # NaN too
         raise ValueError(f"depth_quantile must lie in [0, 1], got {quantile}")
     inside = np.abs(gap) <= window
-    med = np.zeros(n_frames)
+    offset = np.zeros(n_frames)
     has = np.zeros(n_frames)
     for t in np.unique(frame[inside]):
-        med[t] = np.quantile(gap[inside & (frame == t)], quantile)
+        offset[t] = np.quantile(gap[inside & (frame == t)], quantile)
         has[t] = 1.0
     if not has.any():
-        return med
-    num = gaussian_filter1d(med * has, sigma, mode="nearest")
+        return offset
+    num = gaussian_filter1d(offset * has, sigma, mode="nearest")
     den = gaussian_filter1d(has, sigma, mode="nearest")
     return np.where(den > 1e-3, num / np.maximum(den, 1e-12), 0.0)
 

@@ -89,12 +89,13 @@ def depth_corrected(est: PosedHand, true: PosedHand, centres: np.ndarray) -> Pos
     return replace(est, vertices=est.vertices + shift[:, None], wrist=est.wrist + shift)
 
 
-def observe(hand: PosedHand, mesh, object_poses: np.ndarray, track: HOITrack,
-            cfg: ChainConfig) -> ContactObservations:
-    """The chain's first step, in the estimate's camera (`track.camera`)."""
+def observe(hand: PosedHand, mesh, object_poses: np.ndarray, track: HOITrack, cfg: ChainConfig,
+            candidates: tuple[np.ndarray, np.ndarray] | None = None) -> ContactObservations:
+    """The chain's first step, in the estimate's camera (`track.camera`); `candidates` as
+    `observe_contacts` takes them (the silhouette overlap, when already computed)."""
     return observe_contacts(hand.vertices, hand.normals, hand.faces, mesh, object_poses, track.camera,
                             cfg.gamma_n, cfg.max_distance, hit=cfg.hit, depth_window=cfg.depth_window,
-                            depth_quantile=cfg.depth_quantile, valid=hand.valid)
+                            depth_quantile=cfg.depth_quantile, valid=hand.valid, candidates=candidates)
 
 
 def segments_of(hand: PosedHand, object_poses: np.ndarray, centres: np.ndarray,
